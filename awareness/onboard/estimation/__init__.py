@@ -1,0 +1,1 @@
+"""Onboard estimators: one interface (core), orbit, attitude, battery state of charge, link."""

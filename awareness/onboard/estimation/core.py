@@ -1,0 +1,378 @@
+"""The one estimator interface: predict to a time, update on a measurement, and what comes back.
+
+Every onboard filter (orbit EKF/UKF, attitude MEKF/USQUE, battery state of charge) is an
+:class:`Estimator`. Its public calls are
+
+* ``predict(t_s, u=None) -> Estimate``: propagate the filter to ``t_s`` (not before its time);
+* ``peek(t_s) -> Estimate``: the prediction to ``t_s`` without changing the filter (what the
+  flight software flies on between measurements, so that a later measurement whose time of
+  validity is before the control step is not "out of order");
+* ``update(m) -> Innovation``: predict to ``m.t_s`` and update on the Measurement ``m``, or
+  reject it with a reason; the new estimate is :attr:`estimate`.
+
+and the returned values are immutable snapshots:
+
+* :class:`Estimate`: time, mean, covariance (read-only arrays) and the state's element names;
+* :class:`Innovation`: what detection and consistency checks read: the innovation, its
+  covariance, the NIS, the Gaussian log-likelihood, accepted or rejected and why.
+
+No call-order traps: ``update`` predicts by itself; a measurement earlier than the filter's time
+(out of order), at the same time as the last one from the same sensor (duplicate), not finite,
+flagged invalid by its sensor, of the wrong size, or failing the chi-square gate is rejected: the
+filter is left as it was and the Innovation says why (:data:`REJECT_REASONS`). The covariance is
+kept symmetric positive definite (Joseph-form update, symmetrised; a non-finite or
+non-positive-definite result is refused and the update rejected as ``"numerical"``), so a filter
+never returns NaN.
+
+Gating: the NIS of an m-dimensional innovation is chi-square(m) distributed for a consistent
+filter (Bar-Shalom, Li & Kirubarajan 2001, *Estimation with Applications to Tracking and
+Navigation*, sec. 5.4.2); a measurement whose NIS exceeds the ``gate_probability`` quantile
+(default 1 - 1e-6: ~33 for m = 3) is rejected as ``"gated"``; ``gate_probability=None`` turns
+the gate off.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+__all__ = [
+    "REJECT_REASONS",
+    "Estimate",
+    "Estimator",
+    "EstimatorInputError",
+    "Innovation",
+    "chi2_gate",
+    "joseph_update",
+    "readonly",
+    "symmetrize",
+    "time_ordered",
+]
+
+#: Why a measurement can be rejected (Innovation.reason).
+REJECT_REASONS: tuple[str, ...] = (
+    "not_finite",  # NaN or infinite value (or time)
+    "invalid",  # the sensor flagged it invalid (Measurement.valid False)
+    "shape",  # value of the wrong size for this filter and sensor
+    "out_of_order",  # time of validity before the filter's time
+    "duplicate",  # same sensor, same time of validity as an update already processed
+    "gated",  # NIS beyond the chi-square gate
+    "numerical",  # the update would have left a covariance that is not positive definite
+    "unused",  # a sensor this filter does not process
+)
+
+#: Default gate: the chi-square quantile at 1 - 1e-6 (a consistent filter gates out one good
+#: measurement in a million).
+DEFAULT_GATE_PROBABILITY = 1.0 - 1e-6
+
+
+class EstimatorInputError(ValueError):
+    """A call an estimator cannot honour (predict backwards, a bad initial state): names the
+    field or the time."""
+
+
+def readonly(a) -> np.ndarray:
+    """A float64 copy of ``a`` that cannot be written (snapshots are immutable)."""
+    out = np.array(a, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + P.T)
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """A filter's estimate at ``t_s`` [s TDB]: mean ``x``, covariance ``P`` (read-only), and
+    ``labels``, the names of the state elements in order (with units, e.g. ``"r_x_m"``)."""
+
+    t_s: float
+    x: np.ndarray
+    P: np.ndarray
+    labels: tuple[str, ...] = ()
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """1-sigma of each state element (sqrt of the covariance's diagonal)."""
+        return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
+
+
+@dataclass(frozen=True, slots=True)
+class Innovation:
+    """What one measurement did to a filter: all that detection and consistency need.
+
+    ``nu``: innovation ``z - h(x-)`` (for an attitude the small-angle residual), ``S`` its
+    covariance ``H P- H^T + R``; ``nis = nu^T S^-1 nu`` and ``log_likelihood`` the Gaussian
+    log-density of ``nu`` under ``N(0, S)``; ``dof`` the innovation's dimension. For a
+    measurement rejected before any of these could be computed (not finite, out of order ...),
+    ``nu`` and ``S`` are empty and ``nis``/``log_likelihood`` are None. A gated measurement
+    carries its (large) NIS. ``accepted`` False means the filter was left unchanged; ``reason``
+    is then one of :data:`REJECT_REASONS` and ``detail`` a sentence naming the measurement.
+    """
+
+    t_s: float
+    sensor_id: str
+    estimator: str
+    accepted: bool
+    reason: str = ""
+    detail: str = ""
+    nu: np.ndarray = field(default_factory=lambda: readonly(np.zeros(0)))
+    S: np.ndarray = field(default_factory=lambda: readonly(np.zeros((0, 0))))
+    nis: float | None = None
+    log_likelihood: float | None = None
+
+    @property
+    def dof(self) -> int:
+        return int(self.nu.size)
+
+
+def chi2_gate(dof: int, probability: float | None) -> float:
+    """The NIS threshold of a ``dof``-dimensional innovation at ``probability`` (inf: no gate)."""
+    if probability is None:
+        return math.inf
+    return float(stats.chi2.ppf(probability, dof))
+
+
+def joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray | None:
+    """``(I - K H) P (I - K H)^T + K R K^T``, symmetrised (Bucy & Joseph 1968; Brown & Hwang
+    2012, eq. 4.2.18): positive definite for any gain. None if the result is not finite or not
+    positive definite (a Cholesky factorisation fails)."""
+    A = np.eye(P.shape[0]) - K @ H
+    P_new = symmetrize(A @ P @ A.T + K @ R @ K.T)
+    if not np.all(np.isfinite(P_new)):
+        return None
+    try:
+        np.linalg.cholesky(P_new)
+    except np.linalg.LinAlgError:
+        return None
+    return P_new
+
+
+def innovation_stats(nu: np.ndarray, S: np.ndarray) -> tuple[float, float] | None:
+    """``(NIS, log-likelihood)`` of ``nu`` under ``N(0, S)``, or None if ``S`` is not positive
+    definite or the result not finite."""
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return None
+    w = np.linalg.solve(L, nu)
+    nis = float(w @ w)
+    logdet = 2.0 * float(np.sum(np.log(np.diag(L))))
+    ll = -0.5 * (nis + logdet + nu.size * math.log(2.0 * math.pi))
+    if not (math.isfinite(nis) and math.isfinite(ll)):
+        return None
+    return nis, ll
+
+
+class Estimator:
+    """Base of the onboard filters: the checks every measurement passes, the rejection records,
+    the duplicate and out-of-order bookkeeping, and the snapshot.
+
+    A subclass sets :attr:`labels` and implements
+
+    * ``_propagate(t_s, u)``: move its mean and covariance from ``self.t_s`` to ``t_s`` in place
+      (``t_s > self.t_s`` guaranteed);
+    * ``_update(m) -> Innovation``: the measurement step at ``m.t_s == self.t_s`` for a
+      measurement that passed the generic checks (finite, valid, in order, not a duplicate); it
+      returns the Innovation (rejecting with ``self.reject(...)`` for ``"shape"``, ``"unused"``,
+      ``"gated"`` or ``"numerical"``) and changes the state only when it accepts;
+    * ``_mean()`` and ``_cov()``: the current mean and covariance as arrays (copied by
+      :attr:`estimate`);
+    * ``_copy()``: an independent copy (for :meth:`peek`).
+
+    ``innovations``: the records since the last :meth:`drain` (the knowledge source hands them
+    to the detectors once per control step).
+    """
+
+    name: str = "estimator"
+    labels: tuple[str, ...] = ()
+
+    def __init__(self, name: str, t0_s: float, gate_probability: float | None) -> None:
+        if not math.isfinite(t0_s):
+            raise EstimatorInputError(f"{name}.t0_s: must be finite, got {t0_s!r}")
+        if gate_probability is not None and not (0.0 < gate_probability < 1.0):
+            raise EstimatorInputError(
+                f"{name}.gate_probability: must be in (0, 1) or None, got {gate_probability!r}"
+            )
+        self.name = name
+        self.t_s = float(t0_s)
+        self.gate_probability = gate_probability
+        self.innovations: list[Innovation] = []
+        self._last_t_by_sensor: dict[str, float] = {}
+        self._gates: dict[int, float] = {}
+
+    # --- to implement -----------------------------------------------------------------------
+
+    def _propagate(self, t_s: float, u=None) -> None:
+        raise NotImplementedError
+
+    def _update(self, m) -> Innovation:
+        raise NotImplementedError
+
+    def _mean(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _cov(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _copy(self) -> Estimator:
+        raise NotImplementedError
+
+    # --- the public interface -------------------------------------------------------------
+
+    @property
+    def estimate(self) -> Estimate:
+        return Estimate(self.t_s, readonly(self._mean()), readonly(self._cov()), self.labels)
+
+    def predict(self, t_s: float, u=None) -> Estimate:
+        """Propagate to ``t_s`` [s TDB] (``u``: the control input over the interval, in the
+        subclass's terms) and return the estimate. ``t_s`` before the filter's time raises
+        EstimatorInputError; equal is a no-op."""
+        t_s = float(t_s)
+        if not math.isfinite(t_s):
+            raise EstimatorInputError(f"{self.name}.predict: t_s must be finite, got {t_s!r}")
+        if t_s < self.t_s:
+            raise EstimatorInputError(
+                f"{self.name}.predict: t_s = {t_s!r} is before the filter's time {self.t_s!r}"
+            )
+        if t_s > self.t_s:
+            self._propagate(t_s, u)
+            self.t_s = t_s
+        return self.estimate
+
+    def peek(self, t_s: float, u=None) -> Estimate:
+        """The prediction to ``t_s`` (>= the filter's time) without changing the filter."""
+        if float(t_s) == self.t_s:
+            return self.estimate
+        return self._copy().predict(t_s, u)
+
+    def update(self, m, u=None) -> Innovation:
+        """Predict to ``m.t_s`` (with ``u``) and update on the Measurement ``m``, or reject it.
+
+        Returns the Innovation (also appended to :attr:`innovations`); the new estimate is
+        :attr:`estimate`. A rejected measurement leaves the filter where it was, except that a
+        measurement in order is still predicted to (the filter's time moves to ``m.t_s``)."""
+        rec = self._check(m)
+        if rec is None:
+            if m.t_s > self.t_s:
+                self.predict(m.t_s, u)
+            rec = self._update(m)
+            if rec.accepted:
+                self._last_t_by_sensor[m.sensor_id] = float(m.t_s)
+        self.innovations.append(rec)
+        return rec
+
+    def drain(self) -> list[Innovation]:
+        """The innovation records since the last call (and forget them)."""
+        out, self.innovations = self.innovations, []
+        return out
+
+    # --- helpers for subclasses -----------------------------------------------------------
+
+    def reject(self, m, reason: str, detail: str, nu=None, S=None, stats=None) -> Innovation:
+        """An Innovation rejecting ``m`` for ``reason`` (one of REJECT_REASONS)."""
+        assert reason in REJECT_REASONS, reason
+        kw = {}
+        if nu is not None:
+            kw = {"nu": readonly(nu), "S": readonly(S)}
+            if stats is not None:
+                kw.update(nis=stats[0], log_likelihood=stats[1])
+        return Innovation(
+            float(m.t_s), m.sensor_id, self.name, False, reason, f"{m.sensor_id}: {detail}", **kw
+        )
+
+    def gate(self, dof: int) -> float:
+        g = self._gates.get(dof)
+        if g is None:
+            g = self._gates[dof] = chi2_gate(dof, self.gate_probability)
+        return g
+
+    def kalman_update(self, m, x: np.ndarray, P: np.ndarray, nu, H, R):
+        """The linear(ised) update shared by the EKF-type filters: gate, gain, Joseph form.
+
+        Returns ``(Innovation, dx, P_new)``; ``dx`` and ``P_new`` are None when rejected."""
+        nu = np.asarray(nu, dtype=float)
+        S = symmetrize(H @ P @ H.T + R)
+        st = innovation_stats(nu, S)
+        if st is None:
+            return (
+                self.reject(m, "numerical", "innovation covariance not positive definite"),
+                None,
+                None,
+            )
+        if st[0] > self.gate(nu.size):
+            return (
+                self.reject(
+                    m,
+                    "gated",
+                    f"NIS {st[0]:.3g} beyond the chi-square({nu.size}) gate {self.gate(nu.size):.3g}",
+                    nu,
+                    S,
+                    st,
+                ),
+                None,
+                None,
+            )
+        K = np.linalg.solve(S, H @ P).T  # P H^T S^-1 (S, P symmetric)
+        P_new = joseph_update(P, K, H, R)
+        if P_new is None:
+            return (
+                self.reject(m, "numerical", "updated covariance not positive definite"),
+                None,
+                None,
+            )
+        dx = K @ nu
+        rec = Innovation(
+            float(m.t_s),
+            m.sensor_id,
+            self.name,
+            True,
+            "",
+            "",
+            readonly(nu),
+            readonly(S),
+            st[0],
+            st[1],
+        )
+        return rec, dx, P_new
+
+    def _check(self, m) -> Innovation | None:
+        """The generic checks; None when ``m`` passes them."""
+        t = m.t_s
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            return self.reject(m, "not_finite", f"time of validity {t!r} is not a number")
+        if not math.isfinite(t):
+            return self.reject(m, "not_finite", f"time of validity {t!r} is not finite")
+        value = np.asarray(m.value, dtype=float)
+        if not np.all(np.isfinite(value)):
+            return self.reject(m, "not_finite", f"value {value.tolist()} is not finite")
+        if not m.valid:
+            return self.reject(m, "invalid", "the sensor flagged the sample invalid")
+        if t < self.t_s:
+            return self.reject(
+                m, "out_of_order", f"t_s {t!r} is before the filter's time {self.t_s!r}"
+            )
+        if self._last_t_by_sensor.get(m.sensor_id) == t:
+            return self.reject(m, "duplicate", f"a sample at t_s {t!r} was already used")
+        return None
+
+
+def time_ordered(ms: Sequence) -> list:
+    """``ms`` sorted by time of validity (stable; a time that is not a number sorts first, to
+    be rejected as ``"not_finite"``): the order an estimator must see them in."""
+
+    def key(m) -> float:
+        try:
+            t = float(m.t_s)
+        except (TypeError, ValueError):
+            return -math.inf
+        return t if math.isfinite(t) else -math.inf
+
+    return sorted(ms, key=key)

@@ -1,0 +1,136 @@
+"""The estimator interface (awareness.onboard.estimation.core), through a 1-D random-walk filter.
+
+The scalar Kalman filter's steady state is known in closed form: for a random walk with process
+PSD q observed every dt with noise variance r, the steady-state prior variance P- solves
+P-^2 - q dt P- - q dt r = 0 (Brown & Hwang 2012, sec. 4.5; the discrete Riccati equation), so
+P- = (q dt + sqrt(q^2 dt^2 + 4 q dt r)) / 2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from awareness.onboard.estimation.core import (
+    REJECT_REASONS,
+    Estimator,
+    EstimatorInputError,
+    chi2_gate,
+    joseph_update,
+    time_ordered,
+)
+from sim.models.interfaces import Measurement
+
+
+class RandomWalk(Estimator):
+    labels = ("x_m",)
+
+    def __init__(self, t0_s=0.0, x0=0.0, p0=1.0, q=0.01, gate_probability=1 - 1e-6):
+        super().__init__("random_walk", t0_s, gate_probability)
+        self.x = np.array([x0])
+        self.P = np.array([[p0]])
+        self.q = q
+
+    def _propagate(self, t_s, u=None):
+        self.P = self.P + self.q * (t_s - self.t_s)
+
+    def _update(self, m):
+        if m.sensor_id != "pos":
+            return self.reject(m, "unused", "not a position")
+        z = np.asarray(m.value, dtype=float)
+        if z.shape != (1,):
+            return self.reject(m, "shape", f"value of shape {z.shape}, expected (1,)")
+        H = np.eye(1)
+        rec, dx, P = self.kalman_update(m, self.x, self.P, z - self.x, H, m.cov)
+        if rec.accepted:
+            self.x, self.P = self.x + dx, P
+        return rec
+
+    def _mean(self):
+        return self.x
+
+    def _cov(self):
+        return self.P
+
+    def _copy(self):
+        twin = RandomWalk(self.t_s, 0.0, 1.0, self.q, self.gate_probability)
+        twin.x, twin.P = self.x.copy(), self.P.copy()
+        return twin
+
+
+def meas(t, z, sid="pos", r=0.04, valid=True):
+    return Measurement.trusted(t, sid, np.atleast_1d(np.asarray(z, float)), np.eye(1) * r, t, valid)
+
+
+def test_steady_state_variance_matches_the_riccati_solution():
+    f = RandomWalk(q=0.01, gate_probability=None)  # the variance does not depend on z
+    rng = np.random.default_rng(1)
+    for k in range(1, 200):
+        assert f.update(meas(float(k), rng.normal())).accepted
+    q, dt, r = 0.01, 1.0, 0.04
+    p_prior = (q * dt + math.sqrt((q * dt) ** 2 + 4 * q * dt * r)) / 2
+    p_post = p_prior * r / (p_prior + r)
+    assert f.estimate.P[0, 0] == pytest.approx(p_post, rel=1e-9)
+
+
+def test_innovation_record_carries_nis_and_loglikelihood():
+    f = RandomWalk(p0=1.0, q=0.0)
+    rec = f.update(meas(0.0, 2.0, r=1.0))
+    # nu = 2, S = P + R = 2: NIS = 4/2 = 2; log N(2; 0, 2) = -0.5 (2 + ln 2 + ln 2 pi)
+    assert rec.accepted and rec.dof == 1
+    assert rec.nis == pytest.approx(2.0)
+    assert rec.log_likelihood == pytest.approx(-0.5 * (2.0 + math.log(2.0) + math.log(2 * math.pi)))
+    assert f.drain() == [rec] and f.innovations == []
+
+
+@pytest.mark.parametrize(
+    ("m", "reason"),
+    [
+        (meas(5.0, math.nan), "not_finite"),
+        (meas(5.0, math.inf), "not_finite"),
+        (meas(math.nan, 0.0), "not_finite"),
+        (meas(5.0, 0.0, valid=False), "invalid"),
+        (meas(5.0, [0.0, 1.0]), "shape"),
+        (meas(5.0, 0.0, sid="other"), "unused"),
+        (meas(1.0, 0.0), "out_of_order"),
+        (meas(2.0, 0.0), "duplicate"),
+        (meas(5.0, 1e3), "gated"),
+    ],
+)
+def test_bad_measurements_are_rejected_with_their_reason(m, reason):
+    f = RandomWalk()
+    f.update(meas(2.0, 0.1))
+    before = f.estimate
+    rec = f.update(m)
+    assert not rec.accepted and rec.reason == reason and rec.reason in REJECT_REASONS
+    assert m.sensor_id in rec.detail
+    after = f.estimate
+    assert np.all(np.isfinite(after.x)) and np.all(np.isfinite(after.P))
+    assert after.x[0] == before.x[0]
+    if reason == "gated":
+        assert rec.nis > chi2_gate(1, 1 - 1e-6)
+
+
+def test_predict_backwards_raises_and_peek_leaves_the_filter_alone():
+    f = RandomWalk(t0_s=10.0)
+    with pytest.raises(EstimatorInputError, match="before the filter's time"):
+        f.predict(5.0)
+    e = f.peek(20.0)
+    assert e.t_s == 20.0 and f.t_s == 10.0
+    assert e.P[0, 0] == pytest.approx(1.0 + 0.01 * 10.0)
+    with pytest.raises(ValueError):
+        e.x[0] = 1.0  # snapshots are read-only
+
+
+def test_joseph_update_refuses_a_covariance_that_is_not_positive_definite():
+    P = np.eye(2)
+    H = np.array([[1.0, 0.0]])
+    assert joseph_update(P, np.array([[0.5], [0.0]]), H, np.eye(1)) is not None
+    assert joseph_update(P, np.array([[math.nan], [0.0]]), H, np.eye(1)) is None
+
+
+def test_time_ordered_puts_bad_times_first():
+    ms = [meas(3.0, 0), meas(1.0, 0), meas(math.nan, 0)]
+    assert [m.t_s for m in time_ordered(ms)][1:] == [1.0, 3.0]
