@@ -281,6 +281,35 @@ class OnboardSection:
 
 
 @dataclass(frozen=True)
+class EstimationSection:
+    """The onboard estimators' choice and tuning (uploaded by operators, like ``[onboard]``), and
+    the uplinked initial knowledge's uncertainty. The filters' sensor noise comes from the
+    sensors' specifications (the design record), not from here."""
+
+    attitude_filter: str = _f("mekf", choices=("mekf", "ukf"), doc="MEKF or unscented (USQUE)")
+    orbit_filter: str = _f("ekf", choices=("ekf", "ukf"))
+    gate_probability: float = _f(
+        1.0 - 1e-6, lo=0.5, hi=1.0, lo_open=True, doc="chi-square gate of every update"
+    )
+    star_tracker_update_s: float = _f(
+        1.0, lo=0.0, hi=3600.0, doc="use a star tracker's newest sample at most this often"
+    )
+    sun_sensor_update_s: float = _f(
+        10.0, lo=0.0, hi=3600.0, doc="use the sun sensors' newest samples at most this often"
+    )
+    # The initial knowledge, as the ground uplinks it (1-sigma; the harness draws the error).
+    initial_attitude_sigma_deg: float = _f(0.5, lo=0.0, lo_open=True, hi=180.0)
+    initial_position_sigma_m: float = _f(1e3, lo=0.0, lo_open=True, doc="ground OD at approach")
+    initial_velocity_sigma_m_s: float = _f(1e-2, lo=0.0, lo_open=True)
+    initial_soc_sigma: float = _f(0.02, lo=0.0, lo_open=True, hi=0.5)
+    # Process noise of the orbit filter.
+    orbit_accel_sigma_m_s2: float = _f(
+        2e-9, lo=0.0, doc="white acceleration (unmodelled SRP), 1-sigma over 1 s"
+    )
+    thrust_error_fraction: float = _f(0.02, lo=0.0, hi=1.0, doc="1-sigma of the SEP thrust")
+
+
+@dataclass(frozen=True)
 class Scenario:
     run: RunSection = _f(RunSection())
     steps: StepsSection = _f(StepsSection())
@@ -291,6 +320,7 @@ class Scenario:
     comms: CommsSection = _f(CommsSection())
     data: DataSection = _f(DataSection())
     onboard: OnboardSection = _f(OnboardSection())
+    estimation: EstimationSection = _f(EstimationSection())
     faults: list = _f([], doc="[[faults]] tables, validated by the faults package")
     sensors: dict = _f({}, doc="[sensors] table, validated by sim.sensors.config.SensorsConfig")
 

@@ -90,18 +90,7 @@ class World:
 
         sb = s.small_body
         self.gm_sb = sb.gm_m3_s2
-        self.ephemeris = E.Ephemeris(
-            earth=E.EARTH_J2000,
-            small_body=E.KeplerElements.from_ecliptic_deg(
-                sb.a_au,
-                sb.e,
-                sb.i_deg,
-                sb.raan_deg,
-                sb.argp_deg,
-                sb.mean_anomaly_deg,
-                sb.elements_epoch_jd_tdb,
-            ),
-        )
+        self.ephemeris = d.ephemeris
         self.soi_m = O.sphere_of_influence_m(sb.a_au * AU_M, self.gm_sb, GM_SUN_M3_S2)
 
         self.body = d.body

@@ -534,12 +534,13 @@ def test_suite_names_follow_the_contract():
         "battery_voltage_2",
         "battery_temperature_2",
         "wheel_tach_4",
+        "data_stored",
         "radiometric",
         "nav_camera",
         "downlink_cn0",
     ):
         assert n in names
-    assert len(names) == len(set(names)) == 32
+    assert len(names) == len(set(names)) == 33
 
 
 def test_suite_schedule_and_latency():

@@ -32,6 +32,7 @@ import numpy as np
 
 from sim.models import attitude as A
 from sim.models import comms as C
+from sim.models import environment as E
 from sim.models import gravity as G
 from sim.models import quaternion as Q
 from sim.models import srp as S
@@ -55,6 +56,7 @@ __all__ = [
     "WingDesign",
     "build_design",
     "couple_thruster_layout",
+    "ephemeris_of",
     "wheel_axes_b",
 ]
 
@@ -237,6 +239,13 @@ class SpacecraftDesign:
     converter: ConverterParams  # the bus converter (eq:power-net-hf)
     srp_area_m2: float  # cannonball cross-section
     bus_reflectivity: float
+    #: The ephemerides the spacecraft carries (Earth and small body, heliocentric two-body) and
+    #: the small body's GM [m^3/s^2]: the navigation's beliefs, which the truth may not share.
+    ephemeris: E.Ephemeris
+    gm_small_body_m3_s2: float
+    #: The sensors as specified (sim.sensors.config.SensorsConfig, read by attribute: noise
+    #: figures, rates, ranges and mountings from the datasheets): what a filter is tuned from.
+    sensors: Any
 
     @property
     def com_from_bus_center_b_m(self) -> np.ndarray:
@@ -525,4 +534,25 @@ def build_design(scenario: Any, sensors: Any) -> SpacecraftDesign:
         converter=ConverterParams(),
         srp_area_m2=float(sc.srp_area_m2),
         bus_reflectivity=float(sc.reflectivity),
+        ephemeris=ephemeris_of(scenario),
+        gm_small_body_m3_s2=float(scenario.small_body.gm_m3_s2),
+        sensors=sensors,
+    )
+
+
+def ephemeris_of(scenario: Any) -> E.Ephemeris:
+    """The Earth's (Standish J2000 elements) and the small body's (the scenario's
+    ``[small_body]`` elements) heliocentric two-body ephemerides."""
+    sb = scenario.small_body
+    return E.Ephemeris(
+        earth=E.EARTH_J2000,
+        small_body=E.KeplerElements.from_ecliptic_deg(
+            sb.a_au,
+            sb.e,
+            sb.i_deg,
+            sb.raan_deg,
+            sb.argp_deg,
+            sb.mean_anomaly_deg,
+            sb.elements_epoch_jd_tdb,
+        ),
     )

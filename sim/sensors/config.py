@@ -351,6 +351,11 @@ class SensorsConfig:
     battery_temperature: TelemetryConfig = field(
         default_factory=lambda: TelemetryConfig(0.5, 173.15, 373.15)
     )
+    #: The mass memory's fill level [bytes], as its file system counts it: to the byte (sigma
+    #: 1 B, so that its covariance is positive), every 10 s (assumed housekeeping rate).
+    data_stored: TelemetryConfig = field(
+        default_factory=lambda: TelemetryConfig(1.0, 0.0, 1e15, period_s=10.0)
+    )
     wheel_tach: WheelTachConfig = field(default_factory=WheelTachConfig)
     radiometric: RadiometricConfig = field(default_factory=RadiometricConfig)
     nav_camera: NavCameraConfig = field(default_factory=NavCameraConfig)

@@ -25,6 +25,7 @@ TELEMETRY_FIELDS: dict[str, tuple[str, str]] = {
     "battery_current": ("battery_current_a", "A"),
     "battery_voltage": ("battery_voltage_v", "V"),
     "battery_temperature": ("battery_temperature_k", "K"),
+    "data_stored": ("data_stored_bytes", "B"),  # the mass memory's fill (its own bookkeeping)
 }
 
 

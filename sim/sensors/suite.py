@@ -65,6 +65,12 @@ def _specs(c: SensorsConfig) -> list[tuple[str, Any]]:
     for k in range(c.wheel_count):
         n = f"wheel_tach_{k + 1}"
         out.append((n, lambda rng, n=n, k=k: WheelTachometer(n, k, c.wheel_tach, rng)))
+    out.append(
+        (
+            "data_stored",
+            lambda rng: TelemetrySensor("data_stored", "data_stored", c.data_stored, rng),
+        )
+    )
     out.append(("radiometric", lambda rng: Radiometric("radiometric", c.radiometric, rng)))
     out.append(("nav_camera", lambda rng: NavCamera("nav_camera", c.nav_camera, rng)))
     out.append(("downlink_cn0", lambda rng: DownlinkCn0("downlink_cn0", c.downlink_cn0, rng)))
