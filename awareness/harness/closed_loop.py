@@ -2,16 +2,22 @@
 
 The flight software gets the spacecraft's *design* (mass properties, actuator geometry and
 limits, arrays, antenna) and the operators' parameters (``[onboard]``), never the truth state
-or the fault specifications. Its knowledge is :class:`~awareness.harness.knowledge.PerfectKnowledge`
-until the estimators exist (labelled as such in every summary).
+or the fault specifications. It flies on a knowledge source made by a factory: by default the onboard
+estimators (awareness.onboard.estimation.knowledge.estimated_knowledge), started from the ground's
+uplinked initial knowledge (awareness.harness.knowledge.uplinked_initial: the truth plus an error
+drawn from the scenario's ``[estimation]`` sigmas, from the run's "ground_uplink" generator); or
+:class:`~awareness.harness.knowledge.PerfectKnowledge`, labelled as such in every summary.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from array import array
 
-from awareness.harness.knowledge import PerfectKnowledge
-from awareness.harness.recorder import XYZ, Column
+import numpy as np
+
+from awareness.harness.knowledge import PerfectKnowledge, uplinked_initial
+from awareness.harness.recorder import QUAT, XYZ, Column
 from awareness.onboard.executive import ExecutiveConfig
 from awareness.onboard.flight_software import FlightSoftware, FswConfig
 
@@ -42,22 +48,34 @@ def fsw_config(scenario, design, t0_s: float) -> FswConfig:
 class ClosedLoopOnboard:
     """The flight software as the runner drives it, with its record columns."""
 
-    def __init__(self, world, knowledge_factory=None) -> None:
-        """``knowledge_factory(design, scenario, t0_s) -> KnowledgeSource`` (None: the
-        harness's labelled perfect knowledge, which alone may read the World)."""
-        source = (
-            PerfectKnowledge(world)
-            if knowledge_factory is None
-            else knowledge_factory(world.design, world.scenario, world.t0_s)
-        )
+    def __init__(self, world, knowledge_factory=None, seeds=None) -> None:
+        """``knowledge_factory(design, scenario, t0_s, initial) -> KnowledgeSource`` (None: the
+        harness's labelled perfect knowledge, which alone may read the World); ``initial`` is
+        the uplinked InitialKnowledge, drawn with ``seeds.generator("ground_uplink")``
+        (sim.seeding.RunSeeds; required with a factory)."""
+        if knowledge_factory is None:
+            source = PerfectKnowledge(world)
+        else:
+            if seeds is None:
+                raise ValueError("ClosedLoopOnboard: a knowledge factory needs the run's seeds")
+            rng = seeds.generator("ground_uplink")
+            initial = uplinked_initial(world, world.scenario.estimation, rng)
+            source = knowledge_factory(world.design, world.scenario, world.t0_s, initial)
         self.knowledge_label = getattr(source, "label", type(source).__name__)
         self.fsw = FlightSoftware(fsw_config(world.scenario, world.design, world.t0_s), source)
         self.period_s = self.fsw.period_s
-        self._tele: dict = {}
-        self._tele_t: float | None = None
+        self.estimated = knowledge_factory is not None
+        self._innovations = InnovationLog() if self.estimated else None
 
     def step(self, t_s, measurements):
-        return self.fsw.step(t_s, measurements)
+        cmds = self.fsw.step(t_s, measurements)
+        if self._innovations is not None:
+            self._innovations.extend(self.fsw.last_knowledge.innovations)
+        return cmds
+
+    def innovation_log(self) -> dict | None:
+        """Every innovation record of the run, columnar (None on perfect knowledge)."""
+        return None if self._innovations is None else self._innovations.table()
 
     def columns(self) -> list[Column]:
         """The record columns of the flight software (their getters read the onboard object the
@@ -89,6 +107,7 @@ class ClosedLoopOnboard:
                 doc="to the guidance reference",
             ),
             Column("u_cmd_b", "N m", T("u_b"), 3, XYZ, "commanded control torque"),
+            *(_estimate_columns() if self.estimated else []),
         ]
 
     def mode_records(self):
@@ -96,6 +115,75 @@ class ClosedLoopOnboard:
 
     def summary(self):
         return self.fsw.summary()
+
+
+def _estimate_columns() -> list[Column]:
+    """The estimates and their 1-sigma (square roots of the covariances' diagonals)."""
+    K = lambda f: lambda onboard: f(onboard.fsw.last_knowledge)  # noqa: E731
+    sig = lambda P, a, b: np.sqrt(np.diag(P)[a:b])  # noqa: E731
+    return [
+        Column("q_i_b_est", "-", K(lambda k: k.q_i_b), 4, QUAT, "attitude estimate"),
+        Column(
+            "sigma_att_b",
+            "rad",
+            K(lambda k: sig(k.P_attitude, 0, 3)),
+            3,
+            XYZ,
+            "1-sigma attitude error, body axes",
+        ),
+        Column("gyro_bias_est_b", "rad/s", K(lambda k: k.gyro_bias_rad_s), 3, XYZ),
+        Column("sigma_gyro_bias_b", "rad/s", K(lambda k: sig(k.P_attitude, 3, 6)), 3, XYZ),
+        Column("omega_est_b", "rad/s", K(lambda k: k.omega_b), 3, XYZ, "mean over the step"),
+        Column("r_sc_sun_est_i", "m", K(lambda k: k.r_sc_sun_i), 3, XYZ),
+        Column("sigma_r_sc_i", "m", K(lambda k: sig(k.P_orbit, 0, 3)), 3, XYZ),
+        Column("v_sc_sun_est_i", "m/s", K(lambda k: k.v_sc_sun_i), 3, XYZ),
+        Column("sigma_v_sc_i", "m/s", K(lambda k: sig(k.P_orbit, 3, 6)), 3, XYZ),
+        Column("soc_est", "-", K(lambda k: k.soc), doc="mean over the packs"),
+        Column("soc_sigma", "-", K(lambda k: k.soc_sigma)),
+        Column("mass_est_kg", "kg", K(lambda k: k.mass_kg)),
+    ]
+
+
+class InnovationLog:
+    """The innovation records of a run, kept compact and columnar (a day holds some 10^5: about
+    20 bytes each here, against some 200 as Python tuples)."""
+
+    def __init__(self) -> None:
+        self._t = array("d")
+        self._nis = array("d")
+        self._codes = array("h")  # sensor, estimator, reason: indices into the name tables
+        self._accepted = array("b")
+        self._dof = array("b")
+        self._names: dict[str, int] = {}
+
+    def _code(self, name: str) -> int:
+        code = self._names.get(name)
+        if code is None:
+            code = self._names[name] = len(self._names)
+        return code
+
+    def extend(self, records) -> None:
+        for r in records:
+            self._t.append(r.t_s)
+            self._nis.append(-1.0 if r.nis is None else r.nis)
+            self._codes.extend(
+                (self._code(r.sensor_id), self._code(r.estimator), self._code(r.reason))
+            )
+            self._accepted.append(r.accepted)
+            self._dof.append(r.dof)
+
+    def table(self) -> dict:
+        names = np.array(list(self._names) or [""], dtype=str)
+        codes = np.frombuffer(self._codes, dtype=np.int16).reshape(-1, 3)
+        return {
+            "t_s": np.array(self._t, dtype=float),
+            "sensor_id": names[codes[:, 0]],
+            "estimator": names[codes[:, 1]],
+            "accepted": np.array(self._accepted, dtype=bool),
+            "reason": names[codes[:, 2]],  # "" when accepted
+            "nis": np.array(self._nis, dtype=float),  # -1: none (rejected before computing it)
+            "dof": np.array(self._dof, dtype=int),
+        }
 
 
 def flight_software_factory(world) -> ClosedLoopOnboard:

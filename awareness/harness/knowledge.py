@@ -8,9 +8,12 @@ harness, not onboard, because it reads the truth: the onboard code only ever see
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from awareness.onboard.knowledge import Knowledge
+from awareness.onboard.knowledge import InitialKnowledge, Knowledge
+from sim.models import quaternion as Q
 
 PERFECT = "perfect-knowledge (truth, harness-supplied)"
 
@@ -43,3 +46,40 @@ class PerfectKnowledge:
             data_stored_bytes=st.data_stored_bytes,
             sep_propellant_kg=st.sep_propellant_kg,
         )
+
+
+def uplinked_initial(world, estimation, rng: np.random.Generator) -> InitialKnowledge:
+    """The ground's initial knowledge of a run: the truth at the start plus an error drawn from
+    the uplinked 1-sigma figures of ``estimation`` (the scenario's ``[estimation]``), so that
+    the onboard filters start from a prior that is consistent with the truth.
+
+    The attitude error is a small rotation of ``initial_attitude_sigma_deg`` per axis (body
+    axes), the position and velocity errors ``initial_position_sigma_m`` and
+    ``initial_velocity_sigma_m_s`` per axis, the SoC error ``initial_soc_sigma`` per pack
+    (clipped to [0, 1]). Wheel speeds, the memory fill and the mass are uplinked exactly (the
+    flight computer reads them itself at once)."""
+    st = world.state
+    e = estimation
+    sig_att = math.radians(e.initial_attitude_sigma_deg)
+    dtheta = sig_att * rng.standard_normal(3)
+    q = Q.normalize(Q.multiply(st.q_i_b, Q.from_rotvec(dtheta)))
+    dr = e.initial_position_sigma_m * rng.standard_normal(3)
+    dv = e.initial_velocity_sigma_m_s * rng.standard_normal(3)
+    soc = np.clip(
+        st.battery_soc + e.initial_soc_sigma * rng.standard_normal(st.battery_soc.size), 0.0, 1.0
+    )
+    return InitialKnowledge(
+        t_s=st.t_s,
+        q_i_b=q,
+        r_sc_sun_i=st.r_sc_sun_i + dr,
+        v_sc_sun_i=st.v_sc_sun_i + dv,
+        soc=soc,
+        wheel_speeds_rad_s=st.wheel_speeds_rad_s.copy(),
+        data_stored_bytes=float(st.data_stored_bytes),
+        mass_kg=float(st.mass_kg),
+        sep_propellant_kg=float(st.sep_propellant_kg),
+        attitude_sigma_rad=sig_att,
+        position_sigma_m=e.initial_position_sigma_m,
+        velocity_sigma_m_s=e.initial_velocity_sigma_m_s,
+        soc_sigma=e.initial_soc_sigma,
+    )

@@ -136,6 +136,9 @@ class RunRecord:
     modes: tuple = ()
     measurements: MeasurementLog | None = None
     measurement_counts: dict[str, int] = field(default_factory=dict)
+    #: The onboard filters' innovation records, columnar (t_s, sensor_id, estimator, accepted,
+    #: reason, nis (-1: none), dof); None on perfect knowledge or without flight software.
+    innovations: dict[str, np.ndarray] | None = None
     onboard_summary: dict[str, Any] = field(default_factory=dict)
     complete: bool = True
     reason: str = ""
@@ -240,6 +243,33 @@ class RunRecord:
         }
         tbl = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields, metadata=meta))
         pq.write_table(tbl, path)
+        return Path(path)
+
+    def write_innovations_parquet(self, path: str | Path) -> Path:
+        """The innovation records as Parquet (one row per measurement a filter saw)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        inn = self.innovations
+        if inn is None:
+            raise ValueError("this record has no innovations (a run on estimated knowledge has)")
+        docs = {
+            "t_s": ("s TDB since J2000", "time of validity of the measurement"),
+            "sensor_id": ("-", ""),
+            "estimator": ("-", "the filter that saw it"),
+            "accepted": ("bool", "used (True) or rejected (False)"),
+            "reason": ("-", "why rejected (awareness.onboard.estimation.core.REJECT_REASONS)"),
+            "nis": ("-", "normalised innovation squared; -1 when not computed"),
+            "dof": ("-", "dimension of the innovation"),
+        }
+        arrays = [pa.array(inn[k].tolist() if inn[k].dtype.kind == "U" else inn[k]) for k in docs]
+        schema = pa.schema(
+            [
+                pa.field(k, a.type, metadata={b"unit": u.encode(), b"doc": d.encode()})
+                for (k, (u, d)), a in zip(docs.items(), arrays, strict=True)
+            ]
+        )
+        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), path)
         return Path(path)
 
     def write_measurements_parquet(self, path: str | Path) -> Path:

@@ -176,6 +176,8 @@ def _write_files(record: RunRecord, d: Path) -> None:
         (d / "modes.json").write_text(json.dumps(_jsonable(list(record.modes)), indent=2) + "\n")
     if record.measurements is not None:
         record.write_measurements_parquet(d / "measurements.parquet")
+    if record.innovations is not None:
+        record.write_innovations_parquet(d / "innovations.parquet")
 
 
 __all__ = ["RUN_MARKERS", "RunDirError", "check_out_dir", "write_run_dir"]

@@ -38,6 +38,7 @@ from sim.world import AttitudeHistory, World
 MAX_RECORD_BYTES = 2 * 1024**3
 
 PERFECT = "perfect"
+ESTIMATED = "estimated"
 
 
 class RunStopped(Exception):
@@ -224,6 +225,7 @@ class Run:
             modes=tuple(onboard.mode_records()) if onboard is not None else (),
             measurements=meas.log() if meas is not None else None,
             measurement_counts=dict(sorted(self.counts.items())),
+            innovations=onboard.innovation_log() if onboard is not None else None,
             onboard_summary=onboard.summary() if onboard is not None else {},
             complete=stop is None,
             reason=reason,
@@ -255,8 +257,10 @@ def build(
 
     ``faults``: FaultSpecs on top of the scenario's own ``[[faults]]``. A bad fault (unknown
     target, a sensor fault without sensors, out-of-range magnitude) raises FaultSpecError here.
-    ``knowledge``: None (no flight software), ``"perfect"`` (the flight software on a labelled
-    copy of the truth) or ``factory(design, scenario, t0_s) -> KnowledgeSource`` (estimators).
+    ``knowledge``: ``"estimated"`` (the flight software on its own filters,
+    awareness.onboard.estimation.knowledge.estimated_knowledge), ``"perfect"`` (on a labelled
+    copy of the truth), ``factory(design, scenario, t0_s, initial) -> KnowledgeSource`` or None
+    (no flight software).
     With ``duration_s``, a fault due at or after the end is an error (a warning with
     ``allow_late_faults``).
     """
@@ -287,7 +291,16 @@ def build(
     if knowledge is not None:
         from awareness.harness.closed_loop import ClosedLoopOnboard
 
-        onboard = ClosedLoopOnboard(world, None if knowledge == PERFECT else knowledge)
+        if knowledge == ESTIMATED:
+            from awareness.onboard.estimation.knowledge import estimated_knowledge
+
+            knowledge = estimated_knowledge
+        elif isinstance(knowledge, str) and knowledge != PERFECT:
+            raise ScenarioError(
+                f"knowledge: must be {ESTIMATED!r}, {PERFECT!r}, None or a factory, got "
+                f"{knowledge!r}"
+            )
+        onboard = ClosedLoopOnboard(world, None if knowledge == PERFECT else knowledge, seeds)
         label = onboard.knowledge_label
     return Run(scenario, world, suite, injector, onboard, seeds, tuple(specs), label)
 

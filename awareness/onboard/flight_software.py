@@ -125,6 +125,7 @@ class FlightSoftware:
         self.measurements_seen = 0
         self._aligned_since: float | None = None
         self._last_commands: list[Command] = []
+        self.last_knowledge: Knowledge | None = None
 
     # --- the step ---------------------------------------------------------------------------
 
@@ -133,6 +134,7 @@ class FlightSoftware:
         the last step's commands), then executive, mode actions, attitude control."""
         self.measurements_seen += len(measurements)
         k = self.knowledge.update(t_s, measurements, self._last_commands)
+        self.last_knowledge = k
         cmds: list[Command] = []
         if self._n % self._k_exec == 0:
             cmds += self._executive_step(k)

@@ -1,15 +1,17 @@
 """What the onboard software believes: the one input its guidance, control and executive use.
 
-Until the estimators exist, the harness fills a :class:`Knowledge` from the truth through an
-explicit, labelled source (``awareness.harness.knowledge.PerfectKnowledge``; ``source`` says so
-in every record). Estimators will fill the same type from measurements, and nothing downstream
-changes. Frames and units as in sim.models.frames.
+Two sources fill a :class:`Knowledge`: the onboard estimators
+(``awareness.onboard.estimation.knowledge.EstimatedKnowledge``, from measurements, commands and
+the design alone) and, for comparison, the harness's labelled copy of the truth
+(``awareness.harness.knowledge.PerfectKnowledge``; ``source`` says which in every record).
+Guidance, control and the executive read the same type either way. Frames and units as in
+sim.models.frames.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -35,6 +37,18 @@ class Knowledge:
     mass_kg: float
     data_stored_bytes: float
     sep_propellant_kg: float
+    # What only an estimator has (None from the perfect source):
+    #: gyro bias estimate [rad/s], body axes
+    gyro_bias_rad_s: np.ndarray | None = None
+    #: covariance of [attitude error (small rotation, body axes) [rad], gyro bias [rad/s]] (6x6)
+    P_attitude: np.ndarray | None = None
+    #: covariance of [r_sc_sun_i [m], v_sc_sun_i [m/s]] (6x6)
+    P_orbit: np.ndarray | None = None
+    soc_sigma: float | None = None  # 1-sigma of ``soc``
+    #: component -> "nominal" | "suspect" | "excluded" (the detectors will fill it)
+    health: Mapping[str, str] = field(default_factory=dict)
+    #: the innovation records of this update (awareness.onboard.estimation.core.Innovation)
+    innovations: tuple = ()
 
     @property
     def r_sc_sb_i(self) -> np.ndarray:
@@ -43,6 +57,27 @@ class Knowledge:
     @property
     def v_sc_sb_i(self) -> np.ndarray:
         return self.v_sc_sun_i - self.v_sb_sun_i
+
+
+@dataclass(frozen=True)
+class InitialKnowledge:
+    """What the ground uplinks before the run: the initial estimate and its 1-sigma uncertainty
+    (ground orbit determination, attitude from the last star-tracker fix, the battery's last
+    telemetry). The harness makes it from the truth plus an error drawn from these sigmas."""
+
+    t_s: float
+    q_i_b: np.ndarray
+    r_sc_sun_i: np.ndarray
+    v_sc_sun_i: np.ndarray
+    soc: np.ndarray  # per pack
+    wheel_speeds_rad_s: np.ndarray
+    data_stored_bytes: float
+    mass_kg: float
+    sep_propellant_kg: float
+    attitude_sigma_rad: float
+    position_sigma_m: float
+    velocity_sigma_m_s: float
+    soc_sigma: float
 
 
 @runtime_checkable
