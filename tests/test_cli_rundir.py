@@ -388,11 +388,13 @@ def test_measurements_parquet_has_its_columns_and_units(measured):
 
 def test_a_different_seed_changes_the_measurements_not_the_truth(measured):
     """In closed loop on perfect knowledge the flight software does not read measurements, so
-    the seed changes the sensor noise and nothing else."""
+    the seed changes the sensor noise (and the gyro's own random bias) and nothing else."""
     a = pq.read_table(measured / "seed1" / "record.parquet")
     b = pq.read_table(measured / "seed2" / "record.parquet")
     assert a.column_names == b.column_names
-    for name in a.column_names:
+    bias = [n for n in a.column_names if n.startswith("gyro_bias_b_")]
+    assert len(bias) == 3 and not np.array_equal(a.column(bias[0]), b.column(bias[0]))
+    for name in sorted(set(a.column_names) - set(bias)):
         x, y = a.column(name).to_numpy(), b.column(name).to_numpy()
         assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name
     assert summary(measured / "seed1")["seed"] == 1 and summary(measured / "seed2")["seed"] == 2
@@ -433,11 +435,9 @@ def test_record_measurements_needs_sensors(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def columns():
-    from awareness.harness.closed_loop import ClosedLoopOnboard
-    from awareness.harness.columns import truth_columns
+    from awareness.harness.runner import build
 
-    world = sim.world.World(default_scenario())
-    return truth_columns(world) + ClosedLoopOnboard(world).columns()
+    return build(default_scenario(), knowledge="perfect").columns()
 
 
 def test_record_types_and_units(measured, columns):

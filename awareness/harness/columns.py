@@ -18,6 +18,10 @@ def _cn0(w) -> float:
     return v if math.isfinite(v) else math.nan  # NaN: no carrier (transmitter off)
 
 
+def _gyro_bias(w) -> np.ndarray:
+    return w.components["gyro"].bias_rad_s
+
+
 def truth_columns(world) -> list[Column]:
     """Columns of a world's truth and commands (widths from the world's configuration)."""
     n_w = len(world.wheels.components)
@@ -45,6 +49,11 @@ def truth_columns(world) -> list[Column]:
         Column("sep_propellant_kg", "kg", S("sep_propellant_kg")),
         Column("q_i_b", "-", S("q_i_b"), 4, QUAT, "attitude, scalar-last, body to inertial"),
         Column("omega_b", "rad/s", S("omega_b"), 3, XYZ, "body rate w.r.t. inertial"),
+        *(
+            [Column("gyro_bias_b", "rad/s", _gyro_bias, 3, XYZ, "the gyro's true bias")]
+            if "gyro" in world.components
+            else []
+        ),
         Column("wheel_speed", "rad/s", S("wheel_speeds_rad_s"), n_w, wheels, "relative to body"),
         Column("wheel_torque", "N m", S("wheel_torques_nm"), n_w, wheels, "on the wheel"),
         Column("wing_angle", "rad", lambda w: w.state.wing_angles_rad[0]),

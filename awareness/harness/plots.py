@@ -597,6 +597,62 @@ def figure_comms(
     return _finish(fig, [ax1, ax2, ax3], tbl, faults)
 
 
+def _attitude_error_b(tbl: dict) -> np.ndarray:
+    """Attitude error ``dtheta_b`` with ``q_true = q_est (x) exp(dtheta_b)`` (the MEKF's error,
+    body axes) [rad], per row."""
+    from scipy.spatial.transform import Rotation
+
+    q_true = np.column_stack([_num(tbl[f"q_i_b_{a}"]) for a in "xyzw"])
+    q_est = np.column_stack([_num(tbl[f"q_i_b_est_{a}"]) for a in "xyzw"])
+    return (Rotation.from_quat(q_est).inv() * Rotation.from_quat(q_true)).as_rotvec()
+
+
+def _error_panel(ax, t, err: np.ndarray, sigma: np.ndarray, scale: float, what: str) -> None:
+    """Each axis's error (truth minus estimate) with its +-3 sigma envelope, in ``scale`` units."""
+    for k in range(err.shape[1]):
+        c = f"C{k}"
+        name = "xyz"[k] if err.shape[1] == 3 else ""
+        ax.plot(t, scale * err[:, k], color=c, lw=0.9, label=f"{what} error {name}".strip())
+        ax.plot(t, 3 * scale * sigma[:, k], color=c, lw=0.7, ls="--")
+        ax.plot(t, -3 * scale * sigma[:, k], color=c, lw=0.7, ls="--")
+    ax.plot([], [], color="0.3", lw=0.7, ls="--", label="+-3 sigma (the filter's own)")
+
+
+def figure_estimation(tbl: dict, faults: Sequence[FaultWindow] = ()) -> Figure:
+    """The onboard estimates against the truth: each error with the filter's +-3 sigma."""
+    t = _hours(tbl)
+    fig, axes = _figure(5, 13.0)
+    fig.suptitle(
+        "Onboard estimation errors (truth minus estimate) and the filters' +-3 sigma: attitude "
+        "(1), gyro bias (2), position (3), velocity (4), battery state of charge (5)"
+    )
+    if "q_i_b_est_x" not in tbl:
+        for ax in axes:
+            _empty(ax, "no estimates in this run (perfect knowledge or no flight software)")
+        return _finish(fig, axes, tbl, faults)
+    xyz = lambda p: np.column_stack([_num(tbl[f"{p}_{a}"]) for a in "xyz"])  # noqa: E731
+    _error_panel(axes[0], t, _attitude_error_b(tbl), xyz("sigma_att_b"), 206264.806, "attitude")
+    axes[0].set_ylabel("attitude error,\nbody axes [arcsec]")
+    if "gyro_bias_b_x" in tbl:
+        deg_h = 180.0 / np.pi * 3600.0
+        e = xyz("gyro_bias_b") - xyz("gyro_bias_est_b")
+        _error_panel(axes[1], t, e, xyz("sigma_gyro_bias_b"), deg_h, "bias")
+    else:
+        _empty(axes[1], "no gyro in this run")
+    axes[1].set_ylabel("gyro bias error [deg/h]")
+    e = xyz("r_sc_sun_i") - xyz("r_sc_sun_est_i")
+    _error_panel(axes[2], t, e, xyz("sigma_r_sc_i"), 1.0, "position")
+    axes[2].set_ylabel("position error,\ninertial [m]")
+    e = xyz("v_sc_sun_i") - xyz("v_sc_sun_est_i")
+    _error_panel(axes[3], t, e, xyz("sigma_v_sc_i"), 1e3, "velocity")
+    axes[3].set_ylabel("velocity error,\ninertial [mm/s]")
+    soc = np.mean(np.column_stack(list(_cols(tbl, "battery_soc_").values())), axis=1)
+    e = (soc - _num(tbl["soc_est"]))[:, None]
+    _error_panel(axes[4], t, e, _num(tbl["soc_sigma"])[:, None], 100.0, "mean SoC")
+    axes[4].set_ylabel("state of charge\nerror [%]")
+    return _finish(fig, axes, tbl, faults)
+
+
 def _save(fig: Figure, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     return Path(path)
@@ -628,6 +684,7 @@ FIGURES = {
     "attitude.png": figure_attitude,
     "navigation.png": figure_navigation,
     "comms.png": figure_comms,
+    "estimation.png": figure_estimation,
 }
 
 
@@ -651,6 +708,8 @@ def run_figures(run_dir: str | Path) -> dict[str, Figure]:
     windows = read_fault_windows(log, t0) if log.exists() else []
     figs = {}
     for name, build in FIGURES.items():
+        if build is figure_estimation and "q_i_b_est_x" not in tbl:
+            continue  # no estimates (perfect knowledge or no flight software): no figure
         if build is figure_comms:
             figs[name] = build(
                 tbl,

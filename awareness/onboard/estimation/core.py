@@ -12,7 +12,7 @@ Every onboard filter (orbit EKF/UKF, attitude MEKF/USQUE, battery state of charg
 
 and the returned values are immutable snapshots:
 
-* :class:`Estimate`: time, mean, covariance (read-only arrays) and the state's element names;
+* :class:`Estimate`: time, mean, covariance (read-only arrays) and the names of their elements;
 * :class:`Innovation`: what detection and consistency checks read: the innovation, its
   covariance, the NIS, the Gaussian log-likelihood, accepted or rejected and why.
 
@@ -95,10 +95,13 @@ class Estimate:
     x: np.ndarray
     P: np.ndarray
     labels: tuple[str, ...] = ()
+    #: names of the covariance's rows when they are not ``labels`` (a multiplicative filter's
+    #: mean holds a quaternion, its covariance the 3-parameter attitude error)
+    P_labels: tuple[str, ...] = ()
 
     @property
     def sigma(self) -> np.ndarray:
-        """1-sigma of each state element (sqrt of the covariance's diagonal)."""
+        """1-sigma of each row of ``P`` (sqrt of the covariance's diagonal)."""
         return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
 
 
@@ -191,6 +194,7 @@ class Estimator:
 
     name: str = "estimator"
     labels: tuple[str, ...] = ()
+    P_labels: tuple[str, ...] = ()
 
     def __init__(self, name: str, t0_s: float, gate_probability: float | None) -> None:
         if not math.isfinite(t0_s):
@@ -227,7 +231,9 @@ class Estimator:
 
     @property
     def estimate(self) -> Estimate:
-        return Estimate(self.t_s, readonly(self._mean()), readonly(self._cov()), self.labels)
+        return Estimate(
+            self.t_s, readonly(self._mean()), readonly(self._cov()), self.labels, self.P_labels
+        )
 
     def predict(self, t_s: float, u=None) -> Estimate:
         """Propagate to ``t_s`` [s TDB] (``u``: the control input over the interval, in the
@@ -351,7 +357,7 @@ class Estimator:
         if not math.isfinite(t):
             return self.reject(m, "not_finite", f"time of validity {t!r} is not finite")
         value = np.asarray(m.value, dtype=float)
-        if not np.all(np.isfinite(value)):
+        if not math.isfinite(float(value.sum())):  # NaN or inf anywhere (cheaper than all())
             return self.reject(m, "not_finite", f"value {value.tolist()} is not finite")
         if not m.valid:
             return self.reject(m, "invalid", "the sensor flagged the sample invalid")
