@@ -144,7 +144,7 @@ def consistency_report(samples: ConsistencySamples, probability: float = 0.95) -
     out: dict = {"filters": {}, "nis": {}}
     for name, e in samples.errors.items():
         v = nees(e, samples.covs[name])  # (runs, times)
-        n_runs, n_times, dim = e.shape
+        n_runs, _, dim = e.shape
         band = anees_band(n_runs, dim, probability)
         anees_t = v.mean(axis=0)
         pooled = anees_band(v.size, dim, probability)
