@@ -52,8 +52,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run",
         help="run a scenario (the packaged default if none is given)",
-        description="Run a scenario in closed loop (flight software on perfect knowledge) and "
-        "write its run directory.",
+        description="Run a scenario in closed loop (the flight software on its own estimators, "
+        "or on perfect knowledge with --knowledge perfect) and write its run directory.",
         epilog=EXAMPLES_RUN,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -78,6 +78,13 @@ def _parser() -> argparse.ArgumentParser:
         "--allow-late-faults",
         action="store_true",
         help="warn, instead of stopping, about faults due after the end of the run",
+    )
+    run.add_argument(
+        "--knowledge",
+        choices=("estimated", "perfect"),
+        default="estimated",
+        help="what the flight software flies on: its estimators (default) or a labelled copy "
+        "of the truth, for comparison",
     )
     run.add_argument("--truth-only", action="store_true", help="no sensors, no onboard software")
     run.add_argument(
@@ -159,7 +166,7 @@ def _scenario(args):
 
 def _run(args) -> int:
     from awareness.harness.rundir import RunDirError, check_out_dir, write_run_dir
-    from awareness.harness.runner import PERFECT, RunInterrupted, RunStopped, simulate
+    from awareness.harness.runner import RunInterrupted, RunStopped, simulate
     from faults import load_faults
 
     try:
@@ -192,7 +199,7 @@ def _run(args) -> int:
             record = simulate(
                 scenario,
                 specs,
-                knowledge=None if args.truth_only else PERFECT,
+                knowledge=None if args.truth_only else args.knowledge,
                 with_sensors=not args.truth_only,
                 record_measurements=args.record_measurements,
                 allow_late_faults=args.allow_late_faults,

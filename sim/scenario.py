@@ -121,6 +121,12 @@ class SmallBodySection:
     gm_m3_s2: float = _f(4.892, lo=0.0, lo_open=True)
     radius_m: float = _f(245.0, lo=0.0, lo_open=True)
     source: str = _f("")
+    # How well the body's orbit is known: each run's truth departs from these elements by a
+    # state error drawn at the start with these 1-sigma per axis (0: the elements are the truth);
+    # the onboard filters carry the same figures as their prior (assumed: km-class knowledge of
+    # a target before optical navigation; Bennu's pre-arrival ephemeris was known to a few km).
+    ephemeris_sigma_m: float = _f(1e3, lo=0.0, doc="1-sigma per axis, position at the start")
+    ephemeris_sigma_m_s: float = _f(1e-4, lo=0.0, doc="1-sigma per axis, velocity at the start")
 
 
 @dataclass(frozen=True)
@@ -303,8 +309,11 @@ class EstimationSection:
     initial_velocity_sigma_m_s: float = _f(1e-2, lo=0.0, lo_open=True)
     initial_soc_sigma: float = _f(0.02, lo=0.0, lo_open=True, hi=0.5)
     # Process noise of the orbit filter.
-    orbit_accel_sigma_m_s2: float = _f(
-        2e-9, lo=0.0, doc="white acceleration (unmodelled SRP), 1-sigma over 1 s"
+    srp_correlation_s: float = _f(
+        3600.0,
+        lo=0.0,
+        lo_open=True,
+        doc="unmodelled SRP as white acceleration of PSD (cannonball a)^2 times this",
     )
     thrust_error_fraction: float = _f(0.02, lo=0.0, hi=1.0, doc="1-sigma of the SEP thrust")
 

@@ -76,7 +76,12 @@ _NO_HISTORY = (np.empty((1, 4)), np.empty((1, 3)), -1)
 class World:
     """The truth simulator of one run."""
 
-    def __init__(self, scenario: Scenario, design: SpacecraftDesign | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        design: SpacecraftDesign | None = None,
+        ephemeris: E.Ephemeris | None = None,
+    ) -> None:
         """``design``: the spacecraft as designed (default: the scenario's, sim.scenario.design_of);
         the truth is built from it, and faults act on top."""
         self.scenario = s = scenario
@@ -90,7 +95,9 @@ class World:
 
         sb = s.small_body
         self.gm_sb = sb.gm_m3_s2
-        self.ephemeris = d.ephemeris
+        #: The true ephemerides: the design's unless told (a dispersed small body, drawn by the
+        #: harness from small_body.ephemeris_sigma_*: sim.models.design.dispersed_ephemeris).
+        self.ephemeris = d.ephemeris if ephemeris is None else ephemeris
         self.soi_m = O.sphere_of_influence_m(sb.a_au * AU_M, self.gm_sb, GM_SUN_M3_S2)
 
         self.body = d.body

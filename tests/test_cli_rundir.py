@@ -344,13 +344,28 @@ def measured(tmp_path_factory):
     """Three 2-min closed-loop runs with measurements: seed 1, seed 2, seed 1 + a gyro bias."""
     d = tmp_path_factory.mktemp("measured")
     faults = fault_file(d, GYRO_BIAS)
+    # On perfect knowledge, and the small body on its elements in every run: the seed then
+    # changes the sensor noise only (on the estimators, or with the per-run ephemeris
+    # dispersion, it changes the truth too).
+    scenario = d / "undispersed.toml"
+    scenario.write_text("[small_body]\nephemeris_sigma_m = 0.0\nephemeris_sigma_m_s = 0.0\n")
     runs = {
         "seed1": ["--seed", "1"],
         "seed2": ["--seed", "2"],
         "bias": ["--seed", "1", "--faults", str(faults)],
     }
     for name, extra in runs.items():
-        code = run("--duration", "2min", "--record-measurements", "--out", str(d / name), *extra)
+        code = run(
+            str(scenario),
+            "--knowledge",
+            "perfect",
+            "--duration",
+            "2min",
+            "--record-measurements",
+            "--out",
+            str(d / name),
+            *extra,
+        )
         assert code == 0
     return d
 

@@ -1,5 +1,6 @@
 """The paper's cruise-approach case study in closed loop (sec:case-study, fig:power,
-fig:attitude, fig:navigation), asserted on the record.
+fig:attitude, fig:navigation), asserted on the record, with the flight software flying on its
+own estimators (the default).
 
 One 4-hour run of the default scenario (batteries of 2 x 30 Wh), started at 29 % and 350 MB in memory
 so that all three activities happen within the run: the recharge (SoC below 30 %), a TCM due at
@@ -119,7 +120,14 @@ def test_run_directory_and_figures(run):
     modes = json.loads((out / "modes.json").read_text())
     assert modes[0]["to"] == "RECHARGE"
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["knowledge_source"].startswith("perfect-knowledge")
+    assert summary["knowledge_source"].startswith("estimated")  # the case study on estimates
+    assert (out / "innovations.parquet").exists()
     paths = plot_run(out)
-    assert {p.name for p in paths} == {"power.png", "attitude.png", "navigation.png", "comms.png"}
+    assert {p.name for p in paths} == {
+        "power.png",
+        "attitude.png",
+        "navigation.png",
+        "comms.png",
+        "estimation.png",
+    }
     assert all(p.stat().st_size > 20_000 for p in paths)

@@ -35,8 +35,9 @@ def test_fault_injection_example_logs_every_fault(tmp_path):
 @pytest.mark.slow
 def test_case_study_example(tmp_path):
     summary = _example("case_study").main(["--hours", "0.5", "--out", str(tmp_path)])
-    assert summary["knowledge_source"].startswith("perfect-knowledge")
+    assert summary["knowledge_source"].startswith("estimated")
     assert (tmp_path / "power.png").exists() and (tmp_path / "modes.json").exists()
+    assert (tmp_path / "estimation.png").exists()
 
 
 def test_cli_run_truth_only_and_plot(tmp_path, capsys):

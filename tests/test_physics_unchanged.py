@@ -16,7 +16,16 @@ import numpy as np
 import pytest
 
 from awareness.harness.runner import simulate
-from sim.scenario import default_scenario
+from sim.scenario import default_scenario, with_overrides
+
+
+def undispersed():
+    """The default scenario with its small body exactly on its elements (no ephemeris
+    dispersion), as the reference records were made before dispersions existed."""
+    return with_overrides(
+        default_scenario(), small_body={"ephemeris_sigma_m": 0.0, "ephemeris_sigma_m_s": 0.0}
+    )
+
 
 DATA = Path(__file__).parent / "data"
 
@@ -44,7 +53,7 @@ def test_two_hour_record_matches_the_reference(case):
     ref = np.load(DATA / f"reference_2h_{case}.npz")
     truth = case == "truth"
     rec = simulate(
-        default_scenario(),
+        undispersed(),
         duration_s=7200.0,
         knowledge=None if truth else "perfect",
         with_sensors=not truth,

@@ -21,9 +21,22 @@ DURATION_S = 60.0
 GYRO_BIAS = {"target": "gyro", "kind": "bias", "onset": 20.0, "magnitude": 0.01}
 
 
+def _undispersed():
+    """The default scenario without its per-run small-body ephemeris dispersion, so that only
+    the sensor noise depends on the seed (on perfect knowledge)."""
+    from sim.scenario import with_overrides
+
+    return with_overrides(
+        default_scenario(), small_body={"ephemeris_sigma_m": 0.0, "ephemeris_sigma_m_s": 0.0}
+    )
+
+
 def _run(seed=None, faults=(), scenario=None, **kw) -> RunRecord:
+    """A short run on perfect knowledge: the harness's properties, with a truth that the sensor
+    noise cannot change."""
+    kw.setdefault("knowledge", "perfect")
     return simulate(
-        scenario or default_scenario(),
+        scenario or _undispersed(),
         faults,
         seed=seed,
         duration_s=DURATION_S,
@@ -155,9 +168,13 @@ def test_truth_only_and_perfect_knowledge_are_labelled():
     truth = simulate(default_scenario(), knowledge=None, with_sensors=False, duration_s=20.0)
     assert truth.measurement_counts == {} and "mode" not in truth.table
     assert truth.summary()["knowledge_source"].startswith("none")
-    closed = simulate(default_scenario(), duration_s=20.0)
-    assert closed.summary()["knowledge_source"].startswith("perfect-knowledge")
-    assert closed.table["mode"].dtype == np.int64 and closed.table["transmitting"].dtype == bool
+    perfect = simulate(default_scenario(), duration_s=20.0, knowledge="perfect")
+    assert perfect.summary()["knowledge_source"].startswith("perfect-knowledge")
+    assert perfect.table["mode"].dtype == np.int64 and perfect.table["transmitting"].dtype == bool
+    assert perfect.innovations is None and "q_i_b_est_x" not in perfect.table
+    closed = simulate(default_scenario(), duration_s=20.0)  # the default: the estimators
+    assert closed.summary()["knowledge_source"].startswith("estimated (AttitudeMEKF, OrbitEKF")
+    assert closed.innovations["sensor_id"].size > 0 and "q_i_b_est_x" in closed.table
 
 
 def test_default_truth_run_records_a_nonzero_srp_torque():
@@ -183,10 +200,10 @@ def test_a_run_forked_at_a_fault_onset_equals_the_unforked_run():
     wheel = {"target": "wheel_2", "kind": "wheel_friction", "onset": 30.0, "magnitude": 1e-4}
     spec = faults_from_tables([wheel])
     s = default_scenario()
-    whole = simulate(s, spec, seed=3, duration_s=DURATION_S)
+    whole = simulate(s, spec, seed=3, duration_s=DURATION_S)  # on the estimators
     nominal = simulate(s, seed=3, duration_s=DURATION_S)
 
-    run = build(s, seed=3, knowledge="perfect")
+    run = build(s, seed=3, knowledge="estimated")
     run.start(DURATION_S)
     onset_tick = round(30.0 / s.steps.attitude_s)
     run.advance_to(onset_tick)

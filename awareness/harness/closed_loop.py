@@ -114,7 +114,11 @@ class ClosedLoopOnboard:
         return self.fsw.mode_records()
 
     def summary(self):
-        return self.fsw.summary()
+        out = self.fsw.summary()
+        counts = getattr(self.fsw.knowledge, "counts", None)
+        if counts is not None:  # "<sensor group>:<ok or rejection reason>" -> count
+            out["innovation_counts"] = dict(sorted(counts.items()))
+        return out
 
 
 def _estimate_columns() -> list[Column]:
@@ -146,7 +150,8 @@ def _estimate_columns() -> list[Column]:
 
 class InnovationLog:
     """The innovation records of a run, kept compact and columnar (a day holds some 10^5: about
-    20 bytes each here, against some 200 as Python tuples)."""
+    20 bytes each here, against some 200 as Python tuples). Counts of everything, kept or not,
+    are in the onboard summary (``innovation_counts``)."""
 
     def __init__(self) -> None:
         self._t = array("d")
@@ -163,7 +168,12 @@ class InnovationLog:
         return code
 
     def extend(self, records) -> None:
+        """Keep the updates (accepted with an innovation) and the rejections that say something
+        is wrong; skip the propagation inputs (gyro, battery current: no innovation) and the
+        samples a filter did not use by design ("unused": decimated, unlit, not its sensor)."""
         for r in records:
+            if (r.accepted and r.nu.size == 0) or r.reason == "unused":
+                continue
             self._t.append(r.t_s)
             self._nis.append(-1.0 if r.nis is None else r.nis)
             self._codes.extend(

@@ -28,10 +28,12 @@ from awareness.harness.columns import truth_columns
 from awareness.harness.record import MeasurementRecorder, RunRecord
 from awareness.harness.recorder import Recorder
 from faults import FaultInjector, FaultSpec, FaultSpecError, faults_from_tables
-from sim.scenario import Scenario, ScenarioError, sensors_config
+from sim.models.constants import GM_SUN_M3_S2
+from sim.models.design import dispersed_ephemeris
+from sim.scenario import Scenario, ScenarioError, design_of, sensors_config
 from sim.seeding import RunSeeds
 from sim.sensors import SensorSuite
-from sim.world import AttitudeHistory, World
+from sim.world import AttitudeHistory, World, jd_to_s
 
 #: The largest record simulate() will hold in memory [bytes] unless told otherwise: a one-day
 #: default run is about 10 MB, so this allows some 200 days at the default record step.
@@ -265,7 +267,8 @@ def build(
     ``allow_late_faults``).
     """
     seeds = _seeds(scenario, seed)
-    world = World(scenario)
+    design = design_of(scenario)
+    world = World(scenario, design, _true_ephemeris(scenario, design, seeds))
     suite = None
     if with_sensors:
         suite = SensorSuite(
@@ -305,6 +308,20 @@ def build(
     return Run(scenario, world, suite, injector, onboard, seeds, tuple(specs), label)
 
 
+def _true_ephemeris(scenario: Scenario, design, seeds: RunSeeds):
+    """The run's true ephemerides: the small body's state at the start departs from the design's
+    elements by an error of ``small_body.ephemeris_sigma_*`` per axis, drawn from the run's
+    "small_body_ephemeris" generator (None: no dispersion)."""
+    sb = scenario.small_body
+    if sb.ephemeris_sigma_m == 0.0 and sb.ephemeris_sigma_m_s == 0.0:
+        return None
+    rng = seeds.generator("small_body_ephemeris")
+    dr = sb.ephemeris_sigma_m * rng.standard_normal(3)
+    dv = sb.ephemeris_sigma_m_s * rng.standard_normal(3)
+    t0 = jd_to_s(scenario.run.epoch_jd_tdb)
+    return dispersed_ephemeris(design.ephemeris, t0, dr, dv, GM_SUN_M3_S2)
+
+
 def _sensor_names(scenario: Scenario) -> list[str]:
     from sim.sensors import sensor_names
 
@@ -333,7 +350,7 @@ def simulate(
     scenario: Scenario,
     faults: Sequence[FaultSpec] = (),
     seed: int | np.random.SeedSequence | None = None,
-    knowledge: str | Callable | None = PERFECT,
+    knowledge: str | Callable | None = ESTIMATED,
     *,
     duration_s: float | None = None,
     with_sensors: bool = True,
@@ -415,7 +432,7 @@ def run_scenario(
     out_dir=None,
     progress: bool = False,
     faults: Sequence[FaultSpec] = (),
-    knowledge: str | Callable | None = PERFECT,
+    knowledge: str | Callable | None = ESTIMATED,
     with_sensors: bool = True,
     **kwargs: Any,
 ) -> RunRecord:

@@ -56,6 +56,7 @@ __all__ = [
     "WingDesign",
     "build_design",
     "couple_thruster_layout",
+    "dispersed_ephemeris",
     "ephemeris_of",
     "wheel_axes_b",
 ]
@@ -243,6 +244,9 @@ class SpacecraftDesign:
     #: the small body's GM [m^3/s^2]: the navigation's beliefs, which the truth may not share.
     ephemeris: E.Ephemeris
     gm_small_body_m3_s2: float
+    #: 1-sigma per axis of the small body's state about ``ephemeris`` at the start [m, m/s]
+    small_body_sigma_m: float
+    small_body_sigma_m_s: float
     #: The sensors as specified (sim.sensors.config.SensorsConfig, read by attribute: noise
     #: figures, rates, ranges and mountings from the datasheets): what a filter is tuned from.
     sensors: Any
@@ -536,8 +540,23 @@ def build_design(scenario: Any, sensors: Any) -> SpacecraftDesign:
         bus_reflectivity=float(sc.reflectivity),
         ephemeris=ephemeris_of(scenario),
         gm_small_body_m3_s2=float(scenario.small_body.gm_m3_s2),
+        small_body_sigma_m=float(scenario.small_body.ephemeris_sigma_m),
+        small_body_sigma_m_s=float(scenario.small_body.ephemeris_sigma_m_s),
         sensors=sensors,
     )
+
+
+def dispersed_ephemeris(
+    ephemeris: E.Ephemeris, t0_s: float, dr_i_m: np.ndarray, dv_i_m_s: np.ndarray, gm_sun: float
+) -> E.Ephemeris:
+    """``ephemeris`` with the small body's state at ``t0_s`` moved by ``(dr_i_m, dv_i_m_s)``
+    (new two-body elements through that state, Vallado 2013 Algorithm 9): the truth of a run
+    whose target is not where its elements say."""
+    if not (np.any(dr_i_m) or np.any(dv_i_m_s)):
+        return ephemeris
+    r, v = ephemeris.small_body_state_i(t0_s)
+    el = E.elements_from_state(r + dr_i_m, v + dv_i_m_s, gm_sun, t0_s)
+    return E.Ephemeris(earth=ephemeris.earth, small_body=el)
 
 
 def ephemeris_of(scenario: Any) -> E.Ephemeris:

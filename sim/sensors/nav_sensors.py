@@ -32,14 +32,17 @@ def _sun_accel_jerk(r: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return r * k, (v - r * (3.0 * float(r @ v) / rn2)) * k
 
 
-def _taylor(r: np.ndarray, v: np.ndarray, t0: float):
-    """Position and velocity callables: third-order Taylor expansion about ``t0``, solar gravity.
+def _taylor(r: np.ndarray, v: np.ndarray, t0: float, a_extra: np.ndarray | None = None):
+    """Position and velocity callables: third-order Taylor expansion about ``t0``, solar gravity
+    plus a constant ``a_extra`` [m/s^2] (the thrust acting now).
 
     Truncation error over a light time ``tau`` of the Sun-only motion at 1 au: about
     ``n^4 r tau^4 / 24 < 1e-6 m`` in position and ``n^4 r tau^3 / 6 < 1e-8 m/s`` in velocity
     (mean motion ``n = 2e-7 rad/s``, ``tau = 500 s``).
     """
     a, j = _sun_accel_jerk(r, v)
+    if a_extra is not None:
+        a = a + a_extra
 
     def r_at(t: float) -> np.ndarray:
         d = t - t0
@@ -50,6 +53,14 @@ def _taylor(r: np.ndarray, v: np.ndarray, t0: float):
         return v + a * d + j * (0.5 * d * d)
 
     return r_at, v_at
+
+
+def _thrust_accel_i(state: Any) -> np.ndarray | None:
+    """The SEP thrust's acceleration now [m/s^2], inertial (None when not thrusting)."""
+    f_b = getattr(state, "sep_thrust_b", None)
+    if f_b is None or not np.any(f_b):
+        return None
+    return qrotate_matrix(state.q_i_b) @ np.asarray(f_b, dtype=float) / float(state.mass_kg)
 
 
 class Radiometric(Sensor):
@@ -66,8 +77,11 @@ class Radiometric(Sensor):
       ~1000 s) come from a third-order Taylor expansion about ``t_s`` of the motion under the
       Sun's point mass: ``r(t - tau) = r - v tau + a tau^2/2 - j tau^3/6``. Its truncation error
       is below 1e-6 m and 1e-8 m/s (:func:`_taylor`); what it misses is any other acceleration
-      ``a'``: an error of about ``a' tau^2 / 2`` in range and ``a' tau`` in range-rate, e.g.
-      ~25 m and 0.1 m/s while the SEP engine thrusts (2e-4 m/s^2) at 1 au from the Earth.
+      ``a'`` but the SEP thrust, which is taken as constant over the light time at its value
+      now: an error of about ``a' tau^2 / 2`` in range and ``a' tau`` in range-rate, e.g.
+      ~25 m and 0.1 m/s at 1 au from the Earth for the SEP's 2e-4 m/s^2, only within one
+      light time of a burn's start or end (the thrust of then differs from now's). The onboard
+      orbit filter makes the same assumption (awareness.onboard.estimation.orbit).
       ``light_time="none"`` gives the instantaneous geometric range instead.
     * pass schedule: :meth:`RadiometricConfig.in_pass` (no elevation mask, no Earth rotation).
     """
@@ -97,7 +111,7 @@ class Radiometric(Sensor):
         if self.config.light_time == "none":
             rho, rate = H.range_and_rate(r_sc, v_sc, r_gs, v_gs)
         else:
-            sc_r, sc_v = _taylor(r_sc, v_sc, t_s)
+            sc_r, sc_v = _taylor(r_sc, v_sc, t_s, _thrust_accel_i(state))
             gs_r, gs_v = _taylor(r_gs, v_gs, t_s)
             rho, rate, _, _ = H.two_way_range_and_rate(sc_r, sc_v, t_s, gs_r, gs_v)
         return np.array([rho, rate])

@@ -41,6 +41,7 @@ import numpy as np
 from scipy import stats
 
 __all__ = [
+    "DEFAULT_GATE_PROBABILITY",
     "REJECT_REASONS",
     "Estimate",
     "Estimator",
@@ -246,10 +247,15 @@ class Estimator:
             raise EstimatorInputError(
                 f"{self.name}.predict: t_s = {t_s!r} is before the filter's time {self.t_s!r}"
             )
+        self._advance(t_s, u)
+        return self.estimate
+
+    def _advance(self, t_s: float, u=None) -> None:
+        """Propagate to ``t_s`` (>= the filter's time, checked by the caller) without making a
+        snapshot (``update`` needs none)."""
         if t_s > self.t_s:
             self._propagate(t_s, u)
             self.t_s = t_s
-        return self.estimate
 
     def peek(self, t_s: float, u=None) -> Estimate:
         """The prediction to ``t_s`` (>= the filter's time) without changing the filter."""
@@ -263,15 +269,22 @@ class Estimator:
         Returns the Innovation (also appended to :attr:`innovations`); the new estimate is
         :attr:`estimate`. A rejected measurement leaves the filter where it was, except that a
         measurement in order is still predicted to (the filter's time moves to ``m.t_s``)."""
-        rec = self._check(m)
+        if not self.uses(m.sensor_id):
+            rec = self.reject(m, "unused", f"not a sensor {self.name} processes")
+        else:
+            rec = self._check(m)
         if rec is None:
-            if m.t_s > self.t_s:
-                self.predict(m.t_s, u)
+            self._advance(float(m.t_s), u)
             rec = self._update(m)
             if rec.accepted:
                 self._last_t_by_sensor[m.sensor_id] = float(m.t_s)
         self.innovations.append(rec)
         return rec
+
+    def uses(self, sensor_id: str) -> bool:
+        """Whether this filter processes ``sensor_id`` (checked first: an unused measurement
+        neither moves the filter in time nor costs a check). Subclasses narrow it."""
+        return True
 
     def drain(self) -> list[Innovation]:
         """The innovation records since the last call (and forget them)."""
@@ -288,8 +301,12 @@ class Estimator:
             kw = {"nu": readonly(nu), "S": readonly(S)}
             if stats is not None:
                 kw.update(nis=stats[0], log_likelihood=stats[1])
+        try:
+            t = float(m.t_s)
+        except (TypeError, ValueError):
+            t = self.t_s  # no time of its own: the filter's (the detail says what came)
         return Innovation(
-            float(m.t_s), m.sensor_id, self.name, False, reason, f"{m.sensor_id}: {detail}", **kw
+            t, m.sensor_id, self.name, False, reason, f"{m.sensor_id}: {detail}", **kw
         )
 
     def gate(self, dof: int) -> float:
@@ -356,9 +373,15 @@ class Estimator:
             return self.reject(m, "not_finite", f"time of validity {t!r} is not a number")
         if not math.isfinite(t):
             return self.reject(m, "not_finite", f"time of validity {t!r} is not finite")
-        value = np.asarray(m.value, dtype=float)
+        try:
+            value = np.asarray(m.value, dtype=float)
+            cov = np.asarray(m.cov, dtype=float)
+        except (TypeError, ValueError):
+            return self.reject(m, "not_finite", "value or cov is not numeric")
         if not math.isfinite(float(value.sum())):  # NaN or inf anywhere (cheaper than all())
             return self.reject(m, "not_finite", f"value {value.tolist()} is not finite")
+        if not math.isfinite(float(cov.sum())):
+            return self.reject(m, "not_finite", "its covariance is not finite")
         if not m.valid:
             return self.reject(m, "invalid", "the sensor flagged the sample invalid")
         if t < self.t_s:

@@ -1,0 +1,332 @@
+"""The estimated knowledge source: the onboard filters behind the knowledge seam.
+
+:class:`EstimatedKnowledge` is the flight software's KnowledgeSource (DESIGN.md, "The knowledge
+seam") built from the design record, the operators' ``[estimation]`` figures and the ground's
+uplinked initial knowledge only: it never sees the truth. Once per control step,
+``update(t_s, measurements, last_commands)``
+
+1. books the commands of the last step (the SEP thrust: the orbit filter's control input and the
+   propellant used, from the design's thrust and exhaust speed);
+2. routes the measurements that arrived, in time order, to the filters: gyro samples propagate
+   the attitude filter (in blocks between the other attitude updates); star trackers and sun
+   sensors update it (each at most every ``star_tracker_update_s`` / ``sun_sensor_update_s``:
+   their newest sample, the rest counted as not used); range, range-rate and the camera's line
+   of sight update the orbit filter; battery currents and voltages the state-of-charge
+   estimator; wheel tachometers and the mass memory's fill are read as they are;
+3. returns a Knowledge at ``t_s`` with the covariances, the gyro bias and the innovation records
+   of this step (for the detectors and the record).
+
+The orbit filter is committed to ``t_s - lag`` at most every ``orbit_commit_s`` (``lag``: the
+largest latency of the orbit sensors, so that a camera fix that arrives late is still in
+order) and extrapolated from there to ``t_s`` for the knowledge by a second-order Taylor step in
+the Sun's and the body's gravity (over at most ~11 s: 0.5 |da/dt| dt^3 / 3 is below a millimetre).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from awareness.onboard.estimation.core import Innovation
+from awareness.onboard.knowledge import InitialKnowledge, Knowledge
+from sim.models import quaternion as Q
+from sim.models.constants import GM_SUN_M3_S2
+from sim.models.interfaces import Command, Measurement
+
+__all__ = ["EstimatedKnowledge", "estimated_knowledge"]
+
+
+def _sensor_group(sensor_id: str) -> str:
+    """Which filter a sensor feeds (by its id's prefix, the suite's naming contract)."""
+    if sensor_id == "gyro":
+        return "gyro"
+    if sensor_id.startswith("star_tracker"):
+        return "star_tracker"
+    if sensor_id.startswith("sun_sensor"):
+        return "sun_sensor"
+    if sensor_id in ("radiometric", "nav_camera"):
+        return "orbit"
+    if sensor_id.startswith(("battery_current_", "battery_voltage_")):
+        return "battery"
+    if sensor_id.startswith("wheel_tach_"):
+        return "wheel_tach"
+    if sensor_id == "data_stored":
+        return "data_stored"
+    return "other"
+
+
+class EstimatedKnowledge:
+    """The flight software's knowledge from its own filters (see the module docstring).
+
+    ``attitude``: an attitude filter (awareness.onboard.estimation.attitude: MEKF or USQUE);
+    ``orbit``: an orbit filter (awareness.onboard.estimation.orbit: EKF or UKF); ``battery``: the
+    state-of-charge estimator (awareness.onboard.estimation.battery). Built by
+    :func:`estimated_knowledge` from the design.
+    """
+
+    def __init__(
+        self, design, estimation, initial: InitialKnowledge, attitude, orbit, battery
+    ) -> None:
+        self.design = design
+        self.estimation = estimation
+        self.attitude = attitude
+        self.orbit = orbit
+        self.battery = battery
+        self.label = (
+            f"estimated ({type(attitude).__name__}, {type(orbit).__name__}, "
+            f"{type(battery).__name__})"
+        )
+        ns = design.sensors
+        self._orbit_lag_s = max(ns.nav_camera.latency_s, ns.radiometric.latency_s)
+        self._orbit_commit_s = 10.0
+        self._next_use: dict[str, float] = {}
+        self._t = float(initial.t_s)
+        self._wheel_speeds = np.array(initial.wheel_speeds_rad_s, dtype=float)
+        self._data_stored = float(initial.data_stored_bytes)
+        self._propellant = float(initial.sep_propellant_kg)
+        self._dry_mass = float(initial.mass_kg) - self._propellant
+        self._throttle = 0.0
+        self._omega_sum = np.zeros(3)
+        self._omega_n = 0
+        self.counts: dict[str, int] = {}  # innovations by "<sensor group>:<reason or ok>"
+
+    # --- the seam -------------------------------------------------------------------------
+
+    def update(
+        self, t_s: float, measurements: Sequence[Measurement], last_commands: Sequence[Command]
+    ) -> Knowledge:
+        self._book_commands(t_s, last_commands)
+        gyro_t: list[float] = []
+        gyro_w: list[np.ndarray] = []
+        for m in sorted(measurements, key=_order_key):
+            group = _sensor_group(m.sensor_id)
+            if group == "gyro":
+                gyro_t.append(m.t_s)
+                gyro_w.append(m)
+                continue
+            if group in ("star_tracker", "sun_sensor"):
+                self._flush_gyro(gyro_t, gyro_w)
+                if self._due(m, group):
+                    if group == "sun_sensor":
+                        self.attitude.set_sun_direction_i(self._u_sun_i())
+                    self.attitude.update(m)
+            elif group == "orbit":
+                self._update_orbit(m)
+            elif group == "battery":
+                self.battery.update(m)
+            elif group == "wheel_tach":
+                k = int(m.sensor_id.rsplit("_", 1)[1]) - 1
+                if m.valid and np.isfinite(m.value[0]) and 0 <= k < self._wheel_speeds.size:
+                    self._wheel_speeds[k] = m.value[0]
+            elif group == "data_stored":
+                if m.valid and np.isfinite(m.value[0]):
+                    self._data_stored = float(m.value[0])
+        self._flush_gyro(gyro_t, gyro_w)
+        self._commit_orbit(t_s)
+        self._t = t_s
+        return self._knowledge(t_s)
+
+    # --- pieces ---------------------------------------------------------------------------
+
+    def _book_commands(self, t_s: float, commands: Sequence[Command]) -> None:
+        """Propellant used over the last control period at the throttle then commanded, and
+        the throttle now (the SEP is the only propulsion the orbit filter models)."""
+        sep = self.design.sep
+        dt = t_s - self._t
+        if self._throttle > 0.0 and dt > 0.0:
+            used = self._throttle * sep.max_thrust_n / sep.exhaust_speed_m_s * dt
+            self._propellant = max(0.0, self._propellant - used)
+        for c in commands:
+            if c.target == "sep" and isinstance(c.value, dict) and "throttle" in c.value:
+                self._throttle = float(c.value["throttle"]) if self._propellant > 0.0 else 0.0
+
+    @property
+    def mass_kg(self) -> float:
+        return self._dry_mass + self._propellant
+
+    def _thrust_i(self) -> np.ndarray:
+        """The commanded SEP force [N], inertial axes, through the attitude estimate."""
+        sep = self.design.sep
+        if self._throttle == 0.0:
+            return np.zeros(3)
+        return Q.rotate(self.attitude.q_i_b, self._throttle * sep.max_thrust_n * sep.axis_b)
+
+    def _due(self, m: Measurement, group: str) -> bool:
+        """Whether to use this sample (the newest of a sensor at most every update period)."""
+        period = (
+            self.estimation.star_tracker_update_s
+            if group == "star_tracker"
+            else self.estimation.sun_sensor_update_s
+        )
+        if m.t_s < self._next_use.get(m.sensor_id, -math.inf):
+            return False
+        if m.valid:  # an invalid sample does not use up the slot
+            self._next_use[m.sensor_id] = m.t_s + period - 1e-9
+        return True
+
+    def _flush_gyro(self, times: list[float], rows: list[Measurement]) -> None:
+        """Propagate the attitude over the gyro samples gathered (one compiled block; the filter
+        itself falls back to sample by sample and records any it rejects)."""
+        if not rows:
+            return
+        good = [m for m in rows if m.valid]
+        for m in rows:
+            if not m.valid:
+                self.attitude.update(m)  # rejected as "invalid", with its record
+        if good:
+            w = np.array([m.value for m in good])
+            self.attitude.propagate_gyro_block(np.array([m.t_s for m in good]), w)
+            if np.all(np.isfinite(w)):
+                self._omega_sum += (w - self.attitude.bias_rad_s).sum(axis=0)
+                self._omega_n += len(good)
+        times.clear()
+        rows.clear()
+
+    def _u_sun_i(self) -> np.ndarray:
+        """Unit spacecraft -> Sun direction from the orbit estimate (inertial)."""
+        r = self.orbit.estimate.x[0:3]
+        return -r / math.sqrt(float(r @ r))
+
+    def _update_orbit(self, m: Measurement) -> None:
+        if m.sensor_id == "nav_camera":
+            est = self.attitude.estimate
+            self.orbit.set_attitude(self.attitude.q_i_b, est.P[:3, :3])
+        self.orbit.update(m, u=(self._thrust_i(), self.mass_kg))
+
+    def _commit_orbit(self, t_s: float) -> None:
+        t_commit = t_s - self._orbit_lag_s
+        if t_commit - self.orbit.t_s >= self._orbit_commit_s:
+            self.orbit.predict(t_commit, u=(self._thrust_i(), self.mass_kg))
+
+    def _orbit_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(r_sc, v_sc, r_sb, v_sb) heliocentric at ``t_s`` and the (r, v) covariance, by a
+        second-order Taylor step from the orbit filter's time (module docstring)."""
+        est = self.orbit.estimate
+        x = est.x
+        dt = t_s - est.t_s
+        r, v = x[0:3], x[3:6]
+        if x.size >= 12:
+            r_sb, v_sb = x[6:9], x[9:12]
+        else:
+            r_sb, v_sb = self.design.ephemeris.small_body_state_i(est.t_s)
+        if dt > 0.0:
+            a = -GM_SUN_M3_S2 * r / float(r @ r) ** 1.5
+            d = r - r_sb
+            a = a - self.design.gm_small_body_m3_s2 * d / float(d @ d) ** 1.5
+            a = a + self._thrust_i() / self.mass_kg
+            a_sb = -GM_SUN_M3_S2 * r_sb / float(r_sb @ r_sb) ** 1.5
+            r, v = r + v * dt + 0.5 * a * dt * dt, v + a * dt
+            r_sb, v_sb = r_sb + v_sb * dt + 0.5 * a_sb * dt * dt, v_sb + a_sb * dt
+        return r, v, r_sb, v_sb, est.P[:6, :6]
+
+    def _knowledge(self, t_s: float) -> Knowledge:
+        att = self.attitude.peek(t_s)
+        if self._omega_n:
+            omega = self._omega_sum / self._omega_n  # the mean rate over the control period
+            self._omega_sum = np.zeros(3)
+            self._omega_n = 0
+        else:
+            omega = self.attitude.omega_b
+        r, v, r_sb, v_sb, P_orbit = self._orbit_at(t_s)
+        innovations: list[Innovation] = [
+            *self.attitude.drain(),
+            *self.orbit.drain(),
+            *self.battery.drain(),
+        ]
+        for rec in innovations:
+            key = f"{_sensor_group(rec.sensor_id)}:{rec.reason or 'ok'}"
+            self.counts[key] = self.counts.get(key, 0) + 1
+        return Knowledge(
+            t_s=t_s,
+            source=self.label,
+            q_i_b=np.array(att.x[:4]),
+            omega_b=np.asarray(omega, dtype=float),
+            wheel_speeds_rad_s=self._wheel_speeds.copy(),
+            r_sc_sun_i=r,
+            v_sc_sun_i=v,
+            r_sb_sun_i=r_sb,
+            v_sb_sun_i=v_sb,
+            r_earth_sun_i=self.design.ephemeris.r_earth_sun_i(t_s),
+            soc=self.battery.mean_soc,
+            mass_kg=self.mass_kg,
+            data_stored_bytes=self._data_stored,
+            sep_propellant_kg=self._propellant,
+            gyro_bias_rad_s=np.array(self.attitude.bias_rad_s),
+            P_attitude=np.array(att.P),
+            P_orbit=np.array(P_orbit),
+            soc_sigma=self.battery.mean_soc_sigma,
+            innovations=tuple(innovations),
+        )
+
+
+def _order_key(m: Measurement) -> tuple[float, int]:
+    """Time of validity (a bad time first, to be rejected), and at one time the gyro first (it
+    carries the attitude to that time, where the other updates then act)."""
+    try:
+        t = float(m.t_s)
+    except (TypeError, ValueError):
+        t = -math.inf
+    return (t if math.isfinite(t) else -math.inf, 0 if m.sensor_id == "gyro" else 1)
+
+
+def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge):
+    """The default onboard knowledge source (a knowledge factory for
+    awareness.harness.runner.simulate): the filters chosen in ``scenario.estimation``, built
+    from ``design`` (the spacecraft and its sensors as specified, the ephemerides it carries)
+    and the uplinked ``initial`` knowledge. ``scenario`` is read for ``estimation`` (operators'
+    tuning) only."""
+    from awareness.onboard.estimation.attitude import AttitudeMEKF, AttitudeUKF
+    from awareness.onboard.estimation.battery import CoulombCountingSoC
+    from awareness.onboard.estimation.orbit import (
+        OrbitProcessNoise,
+        orbit_filter_from_design,
+        prior_with_ephemeris,
+        srp_psd_m2_s3,
+    )
+
+    est = scenario.estimation
+    ns = design.sensors
+    gate = est.gate_probability
+    att_cls = AttitudeMEKF if est.attitude_filter == "mekf" else AttitudeUKF
+    attitude = att_cls.from_design(
+        design,
+        ns.gyro,
+        t0_s,
+        initial.q_i_b,
+        sigma_attitude0_rad=initial.attitude_sigma_rad,
+        sun_fov_half_angle_rad=math.radians(ns.sun_sensors.fov_half_angle_deg),
+        gate_probability=gate,
+    )
+    x_sc = np.concatenate([initial.r_sc_sun_i, initial.v_sc_sun_i])
+    P_sc = np.diag([initial.position_sigma_m**2] * 3 + [initial.velocity_sigma_m_s**2] * 3)
+    x0, P0 = prior_with_ephemeris(
+        design.ephemeris,
+        t0_s,
+        x_sc,
+        P_sc,
+        sigma_sb_r_m=max(design.small_body_sigma_m, 1e-3),
+        sigma_sb_v_m_s=max(design.small_body_sigma_m_s, 1e-9),
+    )
+    noise = OrbitProcessNoise(
+        psd_srp_m2_s3=srp_psd_m2_s3(
+            design.srp_area_m2, design.wet_mass_kg, correlation_s=est.srp_correlation_s
+        ),
+        sigma_thrust_frac=est.thrust_error_fraction,
+    )
+    orbit = orbit_filter_from_design(
+        est.orbit_filter,
+        design,
+        design.ephemeris,
+        design.gm_small_body_m3_s2,
+        t0_s,
+        x0,
+        P0,
+        process_noise=noise,
+        gate_probability=gate,
+    )
+    battery = CoulombCountingSoC.from_design(
+        design, ns, t0_s, initial.soc, sigma_soc0=initial.soc_sigma, gate_probability=gate
+    )
+    return EstimatedKnowledge(design, est, initial, attitude, orbit, battery)

@@ -1,0 +1,827 @@
+"""Onboard orbit determination: an EKF and a UKF sharing one model (paper, sec:navigation).
+
+State (12, :data:`LABELS`, named slices :data:`SC_R` ...)
+------------------------------------------------------------
+``x = [r_sc_sun_i, v_sc_sun_i, r_sb_sun_i, v_sb_sun_i]``: the spacecraft's heliocentric state
+and the small body's. Why the small body too: on approach the two data types see different
+things. Two-way range and range-rate from the Earth observe the spacecraft's *heliocentric*
+state; the navigation camera's line of sight observes the *relative* position
+``r_sc - r_sb``. With the small body fixed to its design ephemeris (errors of kilometres before
+the approach), a camera fix would be read as a spacecraft error and fight the ranging; carrying
+the ephemeris error as a state, with the design ephemeris as the prior mean and an approach
+covariance (:func:`prior_with_ephemeris`: 10 km, 1 cm/s by default), lets the filter fuse both:
+relative navigation, the camera fixing ``r_sc - r_sb`` to metres while the ranging ties the
+spacecraft to the Sun (DESIGN.md, "Estimators": "the relative state to the body during
+approach"). :func:`relative` gives ``(r_sc_sb, v_sc_sb)`` and its covariance. Both bodies stay
+heliocentric (no centre switch): positions of 1.5e11 m resolve 3e-5 m, far below the camera's
+6 m at 300 km, and each body's dynamics stay a plain two-body problem.
+
+Dynamics (:class:`OrbitModel`, eq:nav-dynamics-lf)
+------------------------------------------------
+Spacecraft: the Sun's point mass, the small body as a third body (direct and indirect terms,
+sim.models.orbit.nav_acceleration_i) and the commanded thrust ``u = (force_i [N], mass [kg])``
+held over the predict interval. Small body: two-body about the Sun (the Keplerian ephemeris
+the truth flies, sim.models.environment.Ephemeris). Integrated by classical RK4 in sub-steps of
+at most ``max_step_s`` (60 s: local error ~ r (n h)^5 ~ 1e-14 m at 1 au), all rows of a batch at
+once in one compiled kernel (:func:`propagate_kernel`): the UKF pushes its 25 sigma points
+through it together; the EKF pushes its mean. SRP is not in the mean model: as the paper
+says of orbit-determination EKFs (sec:navigation, after eq:nav-dynamics-lf), only gravity is
+modelled and SRP and other forces are noise.
+
+Process noise (:class:`OrbitProcessNoise`)
+------------------------------------------
+* Unmodelled SRP: a continuous white acceleration of PSD ``q`` on each axis (the continuous
+  white-noise acceleration model, Bar-Shalom, Li & Kirubarajan 2001, sec. 6.2.2, eq. 6.2.2-12:
+  ``Q = q [[T^3/3, T^2/2], [T^2/2, T]]`` per axis). Its default is :func:`srp_psd_m2_s3` for
+  the default spacecraft (2.8 m^2, 178 kg): ``sigma_a = P(1 au) A / m = 7.1e-8 m/s^2``
+  (Montenbruck & Gill 2000, eq. 3.75, Cr = 1), ``q = sigma_a^2 tau`` with ``tau = 1 h`` (the
+  velocity change over ``tau`` is ``sqrt(q tau) = sigma_a tau``, Bar-Shalom sec. 6.2.2).
+* Thrust error: a random constant acceleration over each predict interval, of sigma
+  ``sigma_thrust_frac |F| / m`` on each axis (magnitude and pointing), i.e. the discrete
+  white-noise acceleration model (Bar-Shalom sec. 6.3.2, eq. 6.3.2-4,
+  ``Q = sigma^2 [[T^4/4, T^3/2], [T^3/2, T^2]]``).
+* The small body's unmodelled accelerations (planets): optional CWNA ``psd_sb_m2_s3``.
+
+Over one interval ``Q`` is added once, without its coupling to the gravity gradient (a
+relative error ~ ``|G| T^2``: 1e-10 over a 60 s step, 3e-4 over a 16 h gap between passes),
+identically in both filters.
+
+Measurements
+------------
+* ``"radiometric"``: ``[range_m, range_rate_m_s]``, two-way with light time from the Earth's
+  centre, ``t_s`` the reception time (sim.sensors.nav_sensors.Radiometric). The prediction at
+  the mean ``x`` is sim.models.measurements.two_way_range_and_rate, the spacecraft's earlier
+  positions from the same RK4 run backwards (thrust held), the Earth's from the ephemeris. The
+  light-time partials are neglected (relative size |v|/c ~ 1e-4): the model is
+  ``h(x') = h_lt(x) + g(x') - g(x)`` with ``g`` the instantaneous geometric range and rate at the
+  reception time (sim.models.measurements.range_and_rate, Jacobian ``range_and_rate_jacobian``).
+* ``"nav_camera"``: the unit line of sight to the small body in camera axes
+  (sim.models.measurements.line_of_sight_b, the truth of sim.sensors.nav_sensors.NavCamera),
+  needing the attitude: :meth:`set_attitude` (``q_i_b`` and the covariance of the body-axes
+  rotation error, mapped into R through ``d u_cam / d phi_b = R_b_cam^T [u_b x]``). A unit
+  vector has two degrees of freedom, so the residual is 2-D: the measured and predicted lines of
+  sight projected on two axes ``E`` perpendicular to the line of sight predicted at the mean,
+  ``R = E^T cov E``: the sensor's cov is the QUEST measurement model's rank-2
+  ``sigma^2 (I - u u^T)`` (Shuster & Oh 1981, J. Guid. Control 4(1)), regularised along ``u``,
+  whose projection is ``sigma^2 I_2``.
+* Any other ``sensor_id``: rejected ``"unused"`` before anything else (no prediction).
+
+EKF and UKF: one model, two linearisations
+------------------------------------------
+:class:`OrbitEKF` propagates the covariance with the transition matrix of the variational
+equations (``A`` from sim.models.orbit.nav_jacobian and the gravity gradients,
+``Phi = I + A h + (A h)^2 / 2`` per sub-step with ``A`` at its start; Montenbruck & Gill 2000,
+ch. 7) and updates with the measurement Jacobian, optionally iterated (``iterations``, the
+iterated EKF: the line of sight is nonlinear when the prior is kilometres at 300 km).
+:class:`OrbitUKF` (Julier & Uhlmann 2004;
+van der Merwe's scaled points, filterpy) propagates sigma points and, for the update, uses the
+statistical linearisation of ``h`` over its sigma points (Lefebvre, Bruyninckx & De Schutter
+2002, IEEE TAC 47(8); Sarkka 2013, *Bayesian Filtering and Smoothing*, ch. 5):
+``H = Pxz^T P^-1`` and
+``R' = R + Pzz - H P H^T``. With these the Joseph-form update of the core
+(:meth:`Estimator.kalman_update`: gate, gain, SPD check) is algebraically the UKF's
+``P - K S K^T`` with ``K = Pxz S^-1``, ``S = Pzz + R``: both filters share gating, rejection and
+the symmetric positive-definite covariance. Sigma points: ``alpha = 1, beta = 2, kappa = 0``
+(points at ``sqrt(12) sigma``, all covariance weights >= 0): a small alpha would put them
+millimetres from a heliocentric mean known to 3e-5 m and lose the covariance to rounding.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numba
+import numpy as np
+from filterpy.kalman import (
+    ExtendedKalmanFilter,
+    MerweScaledSigmaPoints,
+    UnscentedKalmanFilter,
+    unscented_transform,
+)
+
+from awareness.onboard.estimation.core import (
+    DEFAULT_GATE_PROBABILITY,
+    Estimate,
+    Estimator,
+    EstimatorInputError,
+    Innovation,
+    symmetrize,
+)
+from sim.models import measurements as M
+from sim.models import quaternion as Q
+from sim.models.constants import AU_M, GM_SUN_M3_S2
+from sim.models.environment import Ephemeris, srp_pressure_n_m2
+from sim.models.frames import skew
+from sim.models.gravity import point_mass_gradient, third_body_gradient
+from sim.models.orbit import nav_jacobian
+
+__all__ = [
+    "DEFAULT_PSD_SRP_M2_S3",
+    "LABELS",
+    "SB_R",
+    "SB_V",
+    "SC_R",
+    "SC_V",
+    "OrbitEKF",
+    "OrbitModel",
+    "OrbitProcessNoise",
+    "OrbitUKF",
+    "orbit_filter_from_design",
+    "prior_with_ephemeris",
+    "propagate_kernel",
+    "relative",
+    "srp_psd_m2_s3",
+]
+
+#: Named slices of the state.
+SC_R, SC_V, SB_R, SB_V = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+N_STATE = 12
+LABELS: tuple[str, ...] = tuple(
+    f"{q}_{body}_sun_{axis}_{unit}"
+    for body in ("sc", "sb")
+    for q, unit in (("r", "m"), ("v", "m_s"))
+    for axis in "xyz"
+)
+SENSORS: tuple[str, ...] = ("radiometric", "nav_camera")
+_MEAS_SIZE = {"radiometric": 2, "nav_camera": 3}
+#: Light-time tolerance [s]. Not sim.models' default 1e-11 s: at t ~ 1e9 s TDB a time resolves
+#: only 1.2e-7 s, in which the Earth moves 3.6 mm, i.e. 1.2e-11 s of light time, so the iteration
+#: can cycle above 1e-11 s. The fixed point contracts by |v|/c ~ 1e-4 per step, so stopping at
+#: a change of 1e-9 s leaves ~1e-13 s (3e-5 m).
+_LIGHT_TIME_TOL_S = 1e-9
+
+
+def _vector(name: str, v, n: int) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise EstimatorInputError(f"{name}: must be a finite ({n},) vector, got shape {a.shape}")
+    return a.copy()
+
+
+def _spd(name: str, P, n: int, semi: bool = False) -> np.ndarray:
+    a = np.asarray(P, dtype=float)
+    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+        raise EstimatorInputError(f"{name}: must be a finite ({n}, {n}) matrix, got {a.shape}")
+    if not np.allclose(a, a.T, rtol=1e-9, atol=0.0):
+        raise EstimatorInputError(f"{name}: must be symmetric")
+    w = np.linalg.eigvalsh(a)
+    bad = w[0] < -1e-12 * max(w[-1], 0.0) if semi else w[0] <= 0.0
+    if bad:
+        raise EstimatorInputError(
+            f"{name}: must be positive {'semi-' if semi else ''}definite, smallest eigenvalue {w[0]:.3g}"
+        )
+    return symmetrize(a)
+
+
+def _positive(name: str, v, allow_zero: bool = False) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise EstimatorInputError(f"{name}: must be a number, got {v!r}") from None
+    if not math.isfinite(f) or f < 0.0 or (f == 0.0 and not allow_zero):
+        raise EstimatorInputError(f"{name}: must be finite and {'>=' if allow_zero else '>'} 0")
+    return f
+
+
+def srp_psd_m2_s3(
+    area_m2: float,
+    mass_kg: float,
+    correlation_s: float = 3600.0,
+    d_m: float = AU_M,
+    cr: float = 1.0,
+) -> float:
+    """PSD [m^2/s^3] of the white acceleration standing for unmodelled SRP: ``sigma_a^2 tau``.
+
+    ``sigma_a = P(d) Cr A / m`` is the cannonball acceleration (Montenbruck & Gill 2000,
+    eq. 3.75; ``P`` from sim.models.environment.srp_pressure_n_m2, eq:light-srp) and
+    ``tau = correlation_s`` the interval over which the velocity change ``sqrt(q tau)`` should
+    match ``sigma_a tau`` (Bar-Shalom et al. 2001, sec. 6.2.2): a tuning choice.
+    """
+    sigma_a = srp_pressure_n_m2(d_m) * cr * area_m2 / mass_kg
+    return sigma_a * sigma_a * correlation_s
+
+
+#: The default spacecraft's (sim/scenarios/default.toml: srp_area_m2 2.8, wet mass 178 kg):
+#: sigma_a = 7.1e-8 m/s^2 at 1 au, q = 1.8e-11 m^2/s^3.
+DEFAULT_PSD_SRP_M2_S3: float = srp_psd_m2_s3(2.8, 178.0)
+
+
+@dataclass(frozen=True)
+class OrbitProcessNoise:
+    """Process-noise figures (module docstring): SRP PSD [m^2/s^3], thrust error as a fraction
+    of the commanded acceleration (assumed 2 %: Hall-thruster thrust and gimbal pointing), and
+    the small body's PSD [m^2/s^3]."""
+
+    psd_srp_m2_s3: float = DEFAULT_PSD_SRP_M2_S3
+    sigma_thrust_frac: float = 0.02
+    psd_sb_m2_s3: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("psd_srp_m2_s3", "sigma_thrust_frac", "psd_sb_m2_s3"):
+            _positive(f"process_noise.{name}", getattr(self, name), allow_zero=True)
+
+
+# --- the compiled dynamics: one kernel for the mean, the sigma points and the light time ------
+
+
+@numba.njit(cache=True)
+def _derivative(x, gm_sun, gm_sb, acc, out):
+    """``x_dot`` of the 12-state: eq:nav-dynamics-lf for the spacecraft (the Sun, the small body
+    as third body, direct and indirect, as sim.models.orbit.nav_acceleration_i, plus ``acc``) and
+    two-body motion of the small body about the Sun."""
+    r2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    k = -gm_sun / (r2 * math.sqrt(r2))
+    b2 = x[6] * x[6] + x[7] * x[7] + x[8] * x[8]
+    kb = -gm_sun / (b2 * math.sqrt(b2))
+    kd = 0.0
+    ki = 0.0
+    if gm_sb != 0.0:
+        d0, d1, d2 = x[6] - x[0], x[7] - x[1], x[8] - x[2]
+        dd = d0 * d0 + d1 * d1 + d2 * d2
+        kd = gm_sb / (dd * math.sqrt(dd))
+        ki = gm_sb / (b2 * math.sqrt(b2))
+    for i in range(3):
+        out[i] = x[3 + i]
+        out[3 + i] = k * x[i] + (kd * (x[6 + i] - x[i]) - ki * x[6 + i]) + acc[i]
+        out[6 + i] = x[9 + i]
+        out[9 + i] = kb * x[6 + i]
+
+
+@numba.njit(cache=True)
+def propagate_kernel(X, h, nsteps, gm_sun, gm_sb, acc, out):
+    """``nsteps`` classical RK4 steps of ``h`` [s] (eq:nav-integrate-lf) of every row of ``X``
+    (N, 12) into ``out`` (N, 12), ``acc`` (3,) [m/s^2] held. False if a result is not finite."""
+    n = X.shape[1]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    x = np.empty(n)
+    y = np.empty(n)
+    half = 0.5 * h
+    sixth = h / 6.0
+    ok = True
+    for j in range(X.shape[0]):
+        for i in range(n):
+            x[i] = X[j, i]
+        for _ in range(nsteps):
+            _derivative(x, gm_sun, gm_sb, acc, k1)
+            for i in range(n):
+                y[i] = x[i] + half * k1[i]
+            _derivative(y, gm_sun, gm_sb, acc, k2)
+            for i in range(n):
+                y[i] = x[i] + half * k2[i]
+            _derivative(y, gm_sun, gm_sb, acc, k3)
+            for i in range(n):
+                y[i] = x[i] + h * k3[i]
+            _derivative(y, gm_sun, gm_sb, acc, k4)
+            for i in range(n):
+                x[i] = x[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        for i in range(n):
+            out[j, i] = x[i]
+            ok = ok and math.isfinite(x[i])
+    return ok
+
+
+# --- the shared model ---------------------------------------------------------------------
+
+
+class MeasurementModel(NamedTuple):
+    """One measurement ready to linearise: ``z`` and ``R`` (k,), (k, k); ``h_rows`` maps states
+    (N, 12) to predictions (N, k) (batched: the UKF's sigma points); ``jacobian(x)`` (k, 12) its
+    Jacobian at a state (the EKF's)."""
+
+    z: np.ndarray
+    R: np.ndarray
+    h_rows: Callable[[np.ndarray], np.ndarray]
+    jacobian: Callable[[np.ndarray], np.ndarray]
+
+
+# [r, v] blocks of a per-axis 2x2 noise matrix: Q6 = c_rr K_RR + c_rv K_RV + c_vv K_VV
+# (np.kron costs ~20 us per call; this runs at every predict).
+_K_RR, _K_RV, _K_VV = (
+    np.kron(c, np.eye(3)) for c in ([[1, 0], [0, 0]], [[0, 1], [1, 0]], [[0, 0], [0, 1]])
+)
+
+
+def _cwna(T: float, q: float) -> np.ndarray:
+    """Continuous white-noise acceleration Q (6x6, [r, v]) of PSD ``q`` over ``T`` on each axis,
+    ``q [[T^3/3, T^2/2], [T^2/2, T]]`` (Bar-Shalom et al. 2001, eq. 6.2.2-12)."""
+    return q * (T**3 / 3.0 * _K_RR + T**2 / 2.0 * _K_RV + T * _K_VV)
+
+
+def _dwna(T: float, var: float) -> np.ndarray:
+    """Discrete white-noise acceleration Q (6x6): an acceleration of variance ``var`` constant
+    over ``T`` on each axis, ``var [[T^4/4, T^3/2], [T^3/2, T^2]]`` (Bar-Shalom et al. 2001,
+    eq. 6.3.2-4)."""
+    return var * (T**4 / 4.0 * _K_RR + T**3 / 2.0 * _K_RV + T**2 * _K_VV)
+
+
+def _range_and_rate_rows(X: np.ndarray, r_gs_i: np.ndarray, v_gs_i: np.ndarray) -> np.ndarray:
+    """sim.models.measurements.range_and_rate of every row (N, 12) -> (N, 2), vectorised (that
+    function takes one state; tests pin the two together)."""
+    d = X[:, SC_R] - r_gs_i
+    rho = np.sqrt(np.einsum("ij,ij->i", d, d))
+    rate = np.einsum("ij,ij->i", d, X[:, SC_V] - v_gs_i) / rho
+    return np.column_stack((rho, rate))
+
+
+def _los_rows(X: np.ndarray, R_i_cam: np.ndarray) -> np.ndarray:
+    """sim.models.measurements.line_of_sight_b of every row (N, 12) -> (N, 3), camera axes,
+    vectorised (``u_cam = R_i_cam^T d/|d|``, as rows ``d/|d| @ R_i_cam``)."""
+    d = X[:, SB_R] - X[:, SC_R]
+    return (d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]) @ R_i_cam
+
+
+def _perpendicular_axes(u: np.ndarray) -> np.ndarray:
+    """Two unit axes (3, 2) perpendicular to the unit vector ``u`` and to each other."""
+    a = np.zeros(3)
+    a[int(np.argmin(np.abs(u)))] = 1.0
+    e1 = skew(u) @ a  # u x a (np.cross costs ~30 us on 3-vectors)
+    e1 /= math.sqrt(float(e1 @ e1))
+    return np.column_stack((e1, skew(u) @ e1))
+
+
+@dataclass(frozen=True, eq=False)
+class OrbitModel:
+    """The dynamics, process noise and measurement functions both filters share."""
+
+    ephemeris: Ephemeris
+    gm_sun: float
+    gm_sb: float
+    q_b_cam: np.ndarray
+    R_b_cam: np.ndarray
+    noise: OrbitProcessNoise
+    max_step_s: float
+
+    def _steps(self, dt: float) -> tuple[float, int]:
+        n = max(1, math.ceil(abs(dt) / self.max_step_s - 1e-9))
+        return dt / n, n
+
+    def propagate(self, X: np.ndarray, dt: float, acc_i: np.ndarray) -> np.ndarray:
+        """States (N, 12) after ``dt`` [s] (either sign), RK4 sub-steps <= ``max_step_s``,
+        thrust acceleration ``acc_i`` [m/s^2] held."""
+        X = np.ascontiguousarray(X, dtype=float)
+        h, n = self._steps(dt)
+        out = np.empty_like(X)
+        if not propagate_kernel(X, h, n, self.gm_sun, self.gm_sb, acc_i, out):
+            raise FloatingPointError("orbit propagation produced a non-finite state")
+        return out
+
+    def derivative(self, x: np.ndarray, acc_i: np.ndarray) -> np.ndarray:
+        """``x_dot`` (12,) (the kernel's right-hand side, for checks)."""
+        out = np.empty(N_STATE)
+        _derivative(np.asarray(x, dtype=float), self.gm_sun, self.gm_sb, acc_i, out)
+        return out
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """``A = d x_dot / d x`` (12x12): sim.models.orbit.nav_jacobian for the spacecraft (the
+        paper's F^nav), the third body's pull on it wrt the small body's position (direct minus
+        the indirect term's gradient), and the small body's own two-body gradient."""
+        r_sc, r_sb = x[SC_R], x[SB_R]
+        A = np.zeros((N_STATE, N_STATE))
+        A[0:6, 0:6] = nav_jacobian(r_sc, self.gm_sun, [(r_sb, self.gm_sb)])
+        A[SC_V, SB_R] = point_mass_gradient(r_sb, self.gm_sb) - third_body_gradient(
+            r_sc, r_sb, self.gm_sb
+        )
+        A[SB_R, SB_V] = np.eye(3)
+        A[SB_V, SB_R] = point_mass_gradient(r_sb, self.gm_sun)
+        return A
+
+    def propagate_with_stm(
+        self, x: np.ndarray, dt: float, acc_i: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The mean after ``dt`` and the transition matrix: per sub-step
+        ``Phi_k = I + A h + (A h)^2 / 2`` with ``A`` at its start (the variational equations to
+        second order in ``h``: ``|A| h^2`` ~ 1e-10 for 60 s at 1 au)."""
+        h, n = self._steps(dt)
+        Phi = np.eye(N_STATE)
+        X = np.ascontiguousarray(x, dtype=float)[None, :]
+        for _ in range(n):
+            Ah = self.jacobian(X[0]) * h
+            Phi = (np.eye(N_STATE) + Ah + 0.5 * (Ah @ Ah)) @ Phi
+            X = self.propagate(X, h, acc_i)
+        return X[0], Phi
+
+    def process_noise(self, dt: float, thrust_acc_m_s2: float) -> np.ndarray:
+        """``Q`` (12x12) over ``dt`` with a commanded acceleration of ``thrust_acc_m_s2``."""
+        nz = self.noise
+        Qd = np.zeros((N_STATE, N_STATE))
+        Qd[0:6, 0:6] = _cwna(dt, nz.psd_srp_m2_s3) + _dwna(
+            dt, (nz.sigma_thrust_frac * thrust_acc_m_s2) ** 2
+        )
+        Qd[6:12, 6:12] = _cwna(dt, nz.psd_sb_m2_s3)
+        return Qd
+
+    def radiometric(
+        self, x: np.ndarray, t_s: float, acc_i: np.ndarray, z: np.ndarray, R: np.ndarray
+    ) -> MeasurementModel:
+        """Two-way range and rate received at ``t_s``, light time solved at the mean ``x``
+        (module docstring)."""
+        cache: dict[float, np.ndarray] = {}
+
+        def sc(t: float) -> np.ndarray:  # the spacecraft's state at an earlier event
+            s = cache.get(t)
+            if s is None:
+                s = cache[t] = self.propagate(x[None, :], t - t_s, acc_i)[0]
+            return s
+
+        earth = self.ephemeris.earth_state_i
+        rho, rate, _, _ = M.two_way_range_and_rate(
+            lambda t: sc(t)[SC_R],
+            lambda t: sc(t)[SC_V],
+            t_s,
+            lambda t: earth(t)[0],
+            lambda t: earth(t)[1],
+            tol_s=_LIGHT_TIME_TOL_S,
+        )
+        r_gs, v_gs = earth(t_s)
+        offset = np.array([rho, rate]) - _range_and_rate_rows(x[None, :], r_gs, v_gs)[0]
+
+        def jacobian(xl: np.ndarray) -> np.ndarray:
+            H = np.zeros((2, N_STATE))
+            H[:, 0:6] = M.range_and_rate_jacobian(xl[SC_R], xl[SC_V], r_gs, v_gs)
+            return H
+
+        return MeasurementModel(
+            z, R, lambda X: _range_and_rate_rows(X, r_gs, v_gs) + offset, jacobian
+        )
+
+    def camera(
+        self, x: np.ndarray, q_i_b: np.ndarray, P_att: np.ndarray, z: np.ndarray, R: np.ndarray
+    ) -> MeasurementModel:
+        """The line of sight to the small body, projected on the two axes perpendicular to its
+        prediction at the mean ``x`` (module docstring); attitude covariance ``P_att`` (body-axes
+        rotation error) added to R."""
+        R_i_cam = Q.to_matrix(q_i_b) @ self.R_b_cam
+        u = _los_rows(x[None, :], R_i_cam)[0]
+        E = _perpendicular_axes(u)
+        J = self.R_b_cam.T @ skew(self.R_b_cam @ u)  # d u_cam / d phi_b
+        R2 = symmetrize(E.T @ (R + J @ P_att @ J.T) @ E)
+
+        def jacobian(xl: np.ndarray) -> np.ndarray:
+            L = M.line_of_sight_jacobian_position(xl[SC_R], xl[SB_R], q_i_b, self.q_b_cam)
+            H = np.zeros((3, N_STATE))
+            H[:, SC_R] = L
+            H[:, SB_R] = -L
+            return E.T @ H
+
+        return MeasurementModel(
+            E.T @ (z / np.linalg.norm(z)), R2, lambda X: _los_rows(X, R_i_cam) @ E, jacobian
+        )
+
+
+# --- the filters ----------------------------------------------------------------------------
+
+
+class _OrbitFilter(Estimator):
+    """What the EKF and UKF share: inputs, attitude, control, measurement models, the update.
+
+    Constructor: ``t0_s`` [s TDB], ``x0`` (12,) and ``P0`` (12x12, SPD) in :data:`LABELS` order
+    (:func:`prior_with_ephemeris` builds them), the ``ephemeris`` (Earth for the station, the
+    small body's design conic), ``gm_sb`` [m^3/s^2]; keywords ``gm_sun``, the camera mount
+    ``q_b_cam`` (camera to body, scalar last; None: identity), ``process_noise``
+    (:class:`OrbitProcessNoise`), ``max_step_s`` (RK4 sub-step), ``gate_probability`` (core),
+    ``name``. A bad one raises EstimatorInputError naming it.
+
+    ``u`` of :meth:`predict` / :meth:`update`: ``None`` (coasting) or ``(force_i [N] (3,),
+    mass_kg)``, the commanded thrust in inertial axes, held over the interval.
+    """
+
+    labels = LABELS
+    kind = ""
+
+    def __init__(
+        self,
+        t0_s: float,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        ephemeris: Ephemeris,
+        gm_sb: float,
+        *,
+        gm_sun: float = GM_SUN_M3_S2,
+        q_b_cam: np.ndarray | None = None,
+        process_noise: OrbitProcessNoise | None = None,
+        max_step_s: float = 60.0,
+        gate_probability: float | None = DEFAULT_GATE_PROBABILITY,
+        name: str | None = None,
+    ) -> None:
+        name = name or f"orbit_{self.kind}"
+        super().__init__(name, t0_s, gate_probability)
+        x0 = _vector(f"{name}.x0", x0, N_STATE)
+        P0 = _spd(f"{name}.P0", P0, N_STATE)
+        if not isinstance(ephemeris, Ephemeris):
+            raise EstimatorInputError(f"{name}.ephemeris: must be a sim.models Ephemeris")
+        try:
+            q_cam = Q.normalize(Q.IDENTITY if q_b_cam is None else _vector("q", q_b_cam, 4))
+        except (ValueError, EstimatorInputError):
+            raise EstimatorInputError(
+                f"{name}.q_b_cam: must be a finite non-zero (4,) quaternion"
+            ) from None
+        if process_noise is None:
+            process_noise = OrbitProcessNoise()
+        elif not isinstance(process_noise, OrbitProcessNoise):
+            raise EstimatorInputError(f"{name}.process_noise: must be an OrbitProcessNoise")
+        self.model = OrbitModel(
+            ephemeris,
+            _positive(f"{name}.gm_sun", gm_sun),
+            _positive(f"{name}.gm_sb", gm_sb, allow_zero=True),
+            q_cam,
+            Q.to_matrix(q_cam),
+            process_noise,
+            _positive(f"{name}.max_step_s", max_step_s),
+        )
+        self._acc_i = np.zeros(3)  # the thrust acceleration of the last interval
+        self._q_i_b: np.ndarray | None = None
+        self._P_att = np.zeros((3, 3))
+        self._init_kf(x0, P0)
+
+    # --- the calls the knowledge source makes ---------------------------------------------
+
+    def set_attitude(self, q_i_b: np.ndarray, P_att_3x3: np.ndarray | None = None) -> None:
+        """The attitude the camera updates use: ``q_i_b`` (scalar last) and the covariance
+        [rad^2] of its error ``phi_b`` in body axes, ``q_true = q_i_b (x) exp(phi_b)``
+        (sim.models.quaternion.error_rotvec; None: known exactly)."""
+        try:
+            q = Q.normalize(_vector(f"{self.name}.q_i_b", q_i_b, 4))
+        except ValueError as exc:
+            raise EstimatorInputError(f"{self.name}.q_i_b: {exc}") from None
+        P = (
+            np.zeros((3, 3))
+            if P_att_3x3 is None
+            else _spd(f"{self.name}.P_att_3x3", P_att_3x3, 3, True)
+        )
+        self._q_i_b, self._P_att = q, P
+
+    def update(self, m, u=None) -> Innovation:
+        """As :meth:`Estimator.update`; a sensor this filter does not process is rejected
+        ``"unused"`` first, without predicting (cheap: the knowledge source hands every filter
+        every measurement)."""
+        if m.sensor_id not in _MEAS_SIZE:
+            rec = self.reject(m, "unused", f"not an orbit measurement ({', '.join(SENSORS)})")
+            self.innovations.append(rec)
+            return rec
+        return super().update(m, u)
+
+    # --- Estimator hooks --------------------------------------------------------------------
+
+    def _control(self, u) -> tuple[np.ndarray, float]:
+        """``(acc_i, |acc|)`` of the control input."""
+        if u is None:
+            return np.zeros(3), 0.0
+        try:
+            force, mass = u
+        except (TypeError, ValueError):
+            raise EstimatorInputError(
+                f"{self.name}.predict: u must be (force_i, mass_kg) or None"
+            ) from None
+        acc = _vector(f"{self.name}.predict: u force_i", force, 3) / _positive(
+            f"{self.name}.predict: u mass_kg", mass
+        )
+        return acc, float(np.linalg.norm(acc))
+
+    def _propagate(self, t_s: float, u=None) -> None:
+        acc, a = self._control(u)
+        dt = t_s - self.t_s
+        try:
+            self._predict(dt, acc, self.model.process_noise(dt, a))
+        except FloatingPointError:
+            raise EstimatorInputError(
+                f"{self.name}.predict: the state propagated to t_s = {t_s!r} is not finite"
+            ) from None
+        self._acc_i = acc
+
+    def _update(self, m) -> Innovation:
+        k = _MEAS_SIZE[m.sensor_id]
+        z = np.asarray(m.value, dtype=float)
+        R = np.asarray(m.cov, dtype=float)
+        if z.shape != (k,) or R.shape != (k, k):
+            return self.reject(
+                m, "shape", f"value {z.shape} / cov {R.shape}, expected ({k},) / ({k}, {k})"
+            )
+        if not np.all(np.isfinite(R)):
+            return self.reject(m, "not_finite", "cov is not finite")
+        x = self._mean()
+        if m.sensor_id == "nav_camera":
+            if self._q_i_b is None:
+                return self.reject(m, "unused", "no attitude yet (set_attitude)")
+            if abs(float(np.linalg.norm(z)) - 1.0) > 1e-3:
+                return self.reject(m, "shape", "value is not a unit line of sight")
+        try:
+            if m.sensor_id == "radiometric":
+                meas = self.model.radiometric(x, self.t_s, self._acc_i, z, R)
+            else:
+                meas = self.model.camera(x, self._q_i_b, self._P_att, z, R)
+        except (ValueError, FloatingPointError) as exc:  # light time, a singular geometry
+            return self.reject(m, "numerical", f"no prediction at the mean: {exc}")
+        rec, x_new, P_new = self._measurement_update(m, meas)
+        if rec.accepted:
+            self._set(x_new, P_new)
+        return rec
+
+    def _copy(self) -> _OrbitFilter:
+        new = copy.copy(self)
+        new._kf = copy.copy(self._kf)  # shallow: predict and update rebind x, P, never write them
+        new.innovations = []
+        new._last_t_by_sensor = dict(self._last_t_by_sensor)
+        return new
+
+    def _mean(self) -> np.ndarray:
+        return self._kf.x
+
+    def _cov(self) -> np.ndarray:
+        return self._kf.P
+
+    def _set(self, x: np.ndarray, P: np.ndarray) -> None:
+        self._kf.x, self._kf.P = x, P
+
+    # --- what differs ---------------------------------------------------------------------
+
+    def _init_kf(self, x0: np.ndarray, P0: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _predict(self, dt: float, acc_i: np.ndarray, Qd: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _measurement_update(self, m, meas: MeasurementModel):
+        """``(Innovation, x_new, P_new)`` through the core's :meth:`kalman_update` (the last two
+        None when rejected)."""
+        raise NotImplementedError
+
+
+class _EKF(ExtendedKalmanFilter):
+    """filterpy's EKF with its documented hook for a nonlinear mean: ``predict(u)`` receives the
+    propagated mean (our RK4) as ``u``; filterpy does ``P = F P F^T + Q``. Its update is not used
+    (no gate, no rejection: the core's Joseph-form update is)."""
+
+    def predict_x(self, u=0) -> None:
+        self.x = u
+
+
+class OrbitEKF(_OrbitFilter):
+    """Extended Kalman filter on :class:`OrbitModel` (module docstring).
+
+    ``iterations`` > 1 makes the update an iterated EKF (Gauss-Newton on the measurement:
+    Bell & Cathey 1993, IEEE TAC 38(2); Simon 2006, *Optimal State Estimation*, ch. 13):
+    ``x_{i+1} = x + K_i (z - h(x_i) - H_i (x - x_i))`` with ``H_i``, ``K_i`` at ``x_i``. The
+    line of sight is markedly nonlinear in the range along it: with 1 km of prior relative
+    uncertainty at 300 km its first update is biased by ~1 km x 1 km / 300 km = 3 m, half the
+    camera's 6 m. With the approach's 10 km small-body prior the plain EKF is lost (ANEES ~8000
+    for n = 12 over 20 runs, benchmarks/orbit_filters.py), three iterations are not (13.6; the
+    UKF 15.1). The Innovation (NIS, gate) is the first iteration's: the prior innovation.
+
+    Constructor: that of :class:`OrbitUKF` plus ``iterations`` (keyword, default 1).
+    """
+
+    kind = "ekf"
+
+    def __init__(self, *args, iterations: int = 1, **kw) -> None:
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise EstimatorInputError(f"iterations: must be an int >= 1, got {iterations!r}")
+        self.iterations = iterations
+        super().__init__(*args, **kw)
+
+    def _init_kf(self, x0: np.ndarray, P0: np.ndarray) -> None:
+        self._kf = _EKF(N_STATE, 2)
+        self._set(x0, P0)
+
+    def _predict(self, dt: float, acc_i: np.ndarray, Qd: np.ndarray) -> None:
+        x1, Phi = self.model.propagate_with_stm(self._kf.x, dt, acc_i)
+        self._kf.F, self._kf.Q = Phi, Qd
+        self._kf.predict(u=x1)
+        self._kf.P = symmetrize(self._kf.P)
+
+    def _measurement_update(self, m, meas: MeasurementModel):
+        x, P = self._kf.x, self._kf.P
+        xl, first = x, None
+        for _ in range(self.iterations):
+            H = meas.jacobian(xl)
+            nu = meas.z - meas.h_rows(xl[None, :])[0] - H @ (x - xl)
+            rec, dx, P_new = self.kalman_update(m, x, P, nu, H, meas.R)
+            if not rec.accepted:
+                return rec, None, None
+            first = first or rec
+            xl = x + dx
+        return first, xl, P_new
+
+
+def _no_fx(x, dt):  # the UKF gets its fx at each predict (module-level: the filter deep-copies)
+    raise NotImplementedError
+
+
+class _BatchedUKF(UnscentedKalmanFilter):
+    """filterpy's UKF whose process model takes all sigma points at once ((2n+1, n) -> same),
+    instead of one ``fx`` call per point; the rest of filterpy's predict (the unscented
+    transform, Q) is unchanged."""
+
+    def compute_process_sigmas(self, dt, fx=None, **fx_args) -> None:
+        fx = self.fx if fx is None else fx
+        self.sigmas_f = fx(self.points_fn.sigma_points(self.x, self.P), dt, **fx_args)
+
+
+def _upper_cholesky(A: np.ndarray) -> np.ndarray:
+    """An upper factor ``U`` with ``U^T U = A`` (filterpy takes the rows of one); numpy's
+    Cholesky is ~4x faster than scipy's, filterpy's default, on 12x12."""
+    return np.linalg.cholesky(A).T
+
+
+class _MerwePoints(MerweScaledSigmaPoints):
+    """filterpy's van der Merwe scaled sigma points (its weights, its order: ``x``, ``x + U_k``,
+    ``x - U_k``), built in one array operation instead of filterpy's Python loop over the rows
+    (~25 us of a ~100 us predict, and called three times per step)."""
+
+    def sigma_points(self, x, P) -> np.ndarray:
+        U = self.sqrt((self.alpha**2 * (self.n + self.kappa)) * P)  # (lambda + n) P
+        return np.vstack((x, x + U, x - U))
+
+
+class OrbitUKF(_OrbitFilter):
+    """Unscented Kalman filter on :class:`OrbitModel` (module docstring): sigma points
+    propagated together, the update through the statistical linearisation and the core's
+    Joseph form. Constructor: see :class:`_OrbitFilter`."""
+
+    kind = "ukf"
+    #: van der Merwe scaled sigma points (module docstring: why alpha = 1).
+    alpha, beta, kappa = 1.0, 2.0, 0.0
+
+    def _init_kf(self, x0: np.ndarray, P0: np.ndarray) -> None:
+        points = _MerwePoints(N_STATE, self.alpha, self.beta, self.kappa, _upper_cholesky)
+        self._kf = _BatchedUKF(N_STATE, 2, 0.0, None, _no_fx, points)
+        self._set(x0, P0)
+
+    def _predict(self, dt: float, acc_i: np.ndarray, Qd: np.ndarray) -> None:
+        self._kf.Q = Qd
+        self._kf.predict(dt, fx=self.model.propagate, acc_i=acc_i)
+        self._kf.P = symmetrize(self._kf.P)
+
+    def _measurement_update(self, m, meas: MeasurementModel):
+        kf = self._kf
+        x, P = kf.x, kf.P
+        try:
+            sig = kf.points_fn.sigma_points(x, P)
+        except np.linalg.LinAlgError:
+            return self.reject(m, "numerical", "covariance not positive definite"), None, None
+        Z = meas.h_rows(sig)
+        z_mean, Pzz = unscented_transform(Z, kf.Wm, kf.Wc)
+        # Cross covariance in one product (filterpy's cross_variance loops over the points).
+        Pxz = ((sig - x) * kf.Wc[:, None]).T @ (Z - z_mean)
+        H = np.linalg.solve(P, Pxz).T  # statistical linearisation: Pxz^T P^-1
+        R_eff = meas.R + symmetrize(Pzz - H @ Pxz)  # Pzz - H P H^T >= 0 (weights >= 0)
+        rec, dx, P_new = self.kalman_update(m, x, P, meas.z - z_mean, H, R_eff)
+        return rec, (None if dx is None else x + dx), P_new
+
+
+# --- construction helpers -----------------------------------------------------------------
+
+
+def prior_with_ephemeris(
+    ephemeris: Ephemeris,
+    t0_s: float,
+    x_sc: np.ndarray,
+    P_sc: np.ndarray,
+    sigma_sb_r_m: float = 10e3,
+    sigma_sb_v_m_s: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0, P0)`` of the 12-state: the spacecraft's ``x_sc`` (6,) and ``P_sc`` (6x6), the small
+    body's design ephemeris at ``t0_s`` as prior mean with an approach covariance (10 km,
+    1 cm/s per axis by default: assumed, of the order of a pre-approach ground ephemeris)."""
+    r, v = ephemeris.small_body_state_i(t0_s)
+    x0 = np.concatenate([_vector("x_sc", x_sc, 6), r, v])
+    P0 = np.zeros((N_STATE, N_STATE))
+    P0[0:6, 0:6] = _spd("P_sc", P_sc, 6)
+    P0[6:12, 6:12] = np.diag([sigma_sb_r_m**2] * 3 + [sigma_sb_v_m_s**2] * 3)
+    return x0, P0
+
+
+def orbit_filter_from_design(
+    kind: Literal["ekf", "ukf"],
+    design,
+    ephemeris: Ephemeris,
+    gm_sb: float,
+    t0_s: float,
+    x0: np.ndarray,
+    P0: np.ndarray,
+    **kw,
+) -> OrbitEKF | OrbitUKF:
+    """An orbit filter for a sim.models.design.SpacecraftDesign: its camera mount, and the SRP
+    PSD of its cannonball area and wet mass (unless ``process_noise`` is given); ``kw`` go to
+    the constructor."""
+    cls = {"ekf": OrbitEKF, "ukf": OrbitUKF}.get(kind)
+    if cls is None:
+        raise EstimatorInputError(f"kind: must be 'ekf' or 'ukf', got {kind!r}")
+    kw.setdefault(
+        "process_noise",
+        OrbitProcessNoise(psd_srp_m2_s3=srp_psd_m2_s3(design.srp_area_m2, design.wet_mass_kg)),
+    )
+    kw.setdefault("q_b_cam", design.camera_q_b_cam)
+    return cls(t0_s, x0, P0, ephemeris, gm_sb, **kw)
+
+
+def relative(estimate: Estimate) -> tuple[np.ndarray, np.ndarray]:
+    """``([r_sc_sb_i, v_sc_sb_i], P)`` (6,), (6x6): the spacecraft from the small body."""
+    T = np.hstack([np.eye(6), -np.eye(6)])
+    return T @ estimate.x, T @ estimate.P @ T.T
