@@ -30,9 +30,7 @@ from sim.components import Component
 from sim.models import comms as C
 from sim.state import TruthState
 
-#: Frames outstanding before an ACK, N of eq:arq-data-rate (Go-Back-N; the CCSDS COP-1 FOP
-#: window is of this order). Assumed.
-GO_BACK_N_WINDOW = 7
+GO_BACK_N_WINDOW = C.GO_BACK_N_WINDOW
 #: ACK-channel frame error rate P_ack of eq:arq-data-rate, assumed (the uplink is strong).
 ACK_CHANNEL_FER = 1e-3
 

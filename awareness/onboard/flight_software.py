@@ -37,6 +37,7 @@ from awareness.onboard.allocation import (
     allocate_actuators,
 )
 from awareness.onboard.control import TrackingController
+from awareness.onboard.estimation import link as L
 from awareness.onboard.executive import Executive, ExecutiveConfig, Mode
 from awareness.onboard.guidance import EigenAxisSlew, align_attitude, slew_limits
 from awareness.onboard.knowledge import Knowledge
@@ -76,6 +77,10 @@ class FswConfig:
     #: Hold the burn attitude this long before igniting, so that the wings (gimbal slew 1 deg/s)
     #: have turned to the Sun and the SEP draws from the arrays, not only from the batteries.
     burn_settle_s: float = 180.0
+    #: A downlink's rate is the highest whose link margin holds with this probability, given the
+    #: attitude estimate's covariance and the link's uncertain figures
+    #: (awareness.onboard.estimation.link.plan_downlink_rate).
+    downlink_margin_probability: float = 0.99
 
 
 class FlightSoftware:
@@ -126,6 +131,7 @@ class FlightSoftware:
         self._aligned_since: float | None = None
         self._last_commands: list[Command] = []
         self.last_knowledge: Knowledge | None = None
+        self.link_plans: list[dict] = []  # each downlink's planned rate and margin probability
 
     # --- the step ---------------------------------------------------------------------------
 
@@ -255,10 +261,40 @@ class FlightSoftware:
             transmit = math.acos(min(1.0, float(bore_i @ u_e))) < self.half_beam_rad
         if transmit != self.transmit:
             self.transmit = transmit
+            if transmit:  # the pass's rate, planned from the link model (None: the link's own)
+                cmds.append(Command(t, "link_rate", self._plan_link_rate(k)))
             cmds.append(Command(t, "transmitter", transmit))
         u_sun_b = Q.rotate_inverse(k.q_i_b, _unit(-k.r_sc_sun_i))
         cmds.append(Command(t, "wings", best_wing_angle_rad(self._arrays, u_sun_b)))
         return cmds
+
+    def _plan_link_rate(self, k: Knowledge) -> float | None:
+        """The downlink rate [bit/s] for the pass starting now: the stochastic link model's
+        C/N0 given the attitude covariance (unscented transform through the pointing loss) and
+        the link's uncertain figures, and the highest rate whose margin holds with
+        ``downlink_margin_probability`` (None when no rate closes: the link's own plan)."""
+        d = self.config.design
+        to_earth = k.r_earth_sun_i - k.r_sc_sun_i
+        range_m = float(np.linalg.norm(to_earth))
+        cov = k.P_attitude[:3, :3] if k.P_attitude is not None else 1e-12  # perfect: ~0 rad
+        dist = L.cn0_distribution(
+            d.link,
+            range_m,
+            cov,
+            d.antenna.boresight_b,
+            Q.rotate_inverse(k.q_i_b, to_earth / range_m),
+            method="unscented",
+        )
+        plan = L.plan_downlink_rate(
+            dist,
+            d.link,
+            frame_bits=C.CCSDS_FRAME_BITS,
+            rtt_s=L.round_trip_light_time_s(range_m),
+            window=C.GO_BACK_N_WINDOW,
+            p_required=self.config.downlink_margin_probability,
+        )
+        self.link_plans.append({"t_s": k.t_s, "rate_bps": plan.rate_bps, "p_margin": plan.p_margin})
+        return plan.rate_bps if plan.rate_bps > 0.0 else None
 
     def _stop_burn(self, t: float, cmds: list[Command]) -> None:
         if self.burn_end_s is not None:
@@ -354,6 +390,7 @@ class FlightSoftware:
             "recharges": self.executive.recharges,
             "downlinks_completed": self.executive.downlinks,
             "tcms": self.tcms,
+            "downlink_plans": self.link_plans,
             "dv_commanded_m_s": self.dv_commanded_m_s,
             "measurements_seen": self.measurements_seen,
         }

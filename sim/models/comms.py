@@ -71,6 +71,7 @@ __all__ = [
     "CCSDS_FRAME_BITS",
     "CONCATENATED_RS_CONV_R12",
     "DSN_34M_BWG_X_G_OVER_T_DBK",
+    "GO_BACK_N_WINDOW",
     "NAMED_CODES",
     "PAPER_PRINTED_BEAMWIDTH_RAD",
     "PARABOLIC_GAIN_BEAMWIDTH_DEG2",
@@ -139,6 +140,10 @@ REQUIRED_EB_N0_TOLERANCE_DB: float = 0.1
 #: Information bits per frame of both named codes: 8920 (CCSDS 131.0-B turbo block k = 8920;
 #: RS(255,223) at interleaving depth 5 carries 5 * 223 * 8 = 8920 bits).
 CCSDS_FRAME_BITS: int = 8920
+
+#: Frames outstanding before an ACK, N of eq:arq-data-rate (Go-Back-N; the CCSDS COP-1 FOP
+#: window is of this order). Assumed; the truth's link and the onboard planner share it.
+GO_BACK_N_WINDOW: int = 7
 
 _SQRT2: float = math.sqrt(2.0)
 
