@@ -134,3 +134,39 @@ def test_joseph_update_refuses_a_covariance_that_is_not_positive_definite():
 def test_time_ordered_puts_bad_times_first():
     ms = [meas(3.0, 0), meas(1.0, 0), meas(math.nan, 0)]
     assert [m.t_s for m in time_ordered(ms)][1:] == [1.0, 3.0]
+
+
+@pytest.mark.parametrize(("n", "m"), [(1, 1), (6, 3), (12, 2), (3, 1)])
+def test_compiled_kalman_update_equals_the_numpy_reference(n, m):
+    """kalman_kernel against the numpy formulas (joseph_update, innovation_stats) on random
+    positive-definite covariances: the same update to rounding."""
+    from awareness.onboard.estimation.core import innovation_stats, kalman_kernel, symmetrize
+
+    rng = np.random.default_rng(n * 10 + m)
+    for _ in range(20):
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + 0.1 * np.eye(n)
+        B = rng.normal(size=(m, m))
+        R = B @ B.T + 0.05 * np.eye(m)
+        H = rng.normal(size=(m, n))
+        nu = rng.normal(size=m)
+        code, nis, ll, dx, P_new, S = kalman_kernel(P, H, R, nu)
+        S_ref = symmetrize(H @ P @ H.T + R)
+        K = np.linalg.solve(S_ref, H @ P).T
+        assert code == 0
+        np.testing.assert_allclose(S, S_ref, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(dx, K @ nu, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(P_new, joseph_update(P, K, H, R), rtol=1e-9, atol=1e-12)
+        nis_ref, ll_ref = innovation_stats(nu, S_ref)
+        assert nis == pytest.approx(nis_ref, rel=1e-10) and ll == pytest.approx(ll_ref, rel=1e-10)
+
+
+def test_compiled_kalman_update_flags_a_covariance_that_is_not_positive_definite():
+    from awareness.onboard.estimation.core import kalman_kernel
+
+    P, H = np.eye(2), np.array([[1.0, 0.0]])
+    code, *_ = kalman_kernel(P, H, np.array([[-2.0]]), np.array([0.1]))  # S = 1 - 2 < 0
+    assert code == 1
+    f = RandomWalk()
+    rec = f.update(Measurement.trusted(1.0, "pos", np.array([0.0]), np.array([[-5.0]]), 1.0, True))
+    assert not rec.accepted and rec.reason == "numerical"

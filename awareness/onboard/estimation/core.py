@@ -37,6 +37,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy import stats
 
@@ -49,6 +50,7 @@ __all__ = [
     "Innovation",
     "chi2_gate",
     "joseph_update",
+    "kalman_kernel",
     "readonly",
     "symmetrize",
     "time_ordered",
@@ -171,6 +173,82 @@ def innovation_stats(nu: np.ndarray, S: np.ndarray) -> tuple[float, float] | Non
     if not (math.isfinite(nis) and math.isfinite(ll)):
         return None
     return nis, ll
+
+
+_OK, _S_NOT_PD, _P_NOT_PD = 0, 1, 2
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@numba.njit(cache=True)
+def _cholesky_lower(A: np.ndarray) -> tuple[bool, np.ndarray]:
+    """(ok, L) with ``A = L L^T``; ok False when a pivot is not positive or not finite (the
+    matrix is not positive definite), without raising (numba cannot catch LinAlgError)."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not (d > 0.0 and math.isfinite(d)):
+            return False, L
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return True, L
+
+
+@numba.njit(cache=True)
+def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
+    """One Kalman update, compiled: ``(code, nis, log_likelihood, dx, P_new, S)``.
+
+    ``S = H P H^T + R`` (symmetrised), ``K = P H^T S^-1`` (by the Cholesky factor of S),
+    ``dx = K nu``, ``P_new = (I - K H) P (I - K H)^T + K R K^T`` (Joseph form, symmetrised),
+    ``nis = nu^T S^-1 nu`` and the Gaussian log-likelihood ``-(nis + log|S| + m log 2 pi)/2``.
+    ``code``: 0, or 1 when S is not positive definite, 2 when P_new is not. The numpy
+    reference is :func:`joseph_update` and :func:`innovation_stats` (tests pin the two)."""
+    n = P.shape[0]
+    m = nu.size
+    PHt = P @ H.T
+    S = H @ PHt + R
+    S = 0.5 * (S + S.T)
+    ok, L = _cholesky_lower(S)
+    if not ok:
+        return _S_NOT_PD, 0.0, 0.0, np.zeros(n), P.copy(), S
+    # W = L^-1 [nu, PHt^T] by forward substitution; S^-1 = L^-T L^-1
+    B = np.empty((m, n + 1))
+    B[:, 0] = nu
+    B[:, 1:] = PHt.T
+    W = np.empty((m, n + 1))
+    for i in range(m):
+        for c in range(n + 1):
+            acc = B[i, c]
+            for k in range(i):
+                acc -= L[i, k] * W[k, c]
+            W[i, c] = acc / L[i, i]
+    nis = 0.0
+    logdet = 0.0
+    for i in range(m):
+        nis += W[i, 0] * W[i, 0]
+        logdet += 2.0 * math.log(L[i, i])
+    ll = -0.5 * (nis + logdet + m * _LOG_2PI)
+    # K^T = S^-1 PHt^T = L^-T W[:, 1:] by back substitution
+    Kt = np.empty((m, n))
+    for i in range(m - 1, -1, -1):
+        for c in range(n):
+            acc = W[i, c + 1]
+            for k in range(i + 1, m):
+                acc -= L[k, i] * Kt[k, c]
+            Kt[i, c] = acc / L[i, i]
+    K = Kt.T.copy()
+    dx = K @ nu
+    A = np.eye(n) - K @ H
+    P_new = A @ P @ A.T + K @ R @ Kt
+    P_new = 0.5 * (P_new + P_new.T)
+    ok, _ = _cholesky_lower(P_new)
+    return (_OK if ok else _P_NOT_PD), nis, ll, dx, P_new, S
 
 
 class Estimator:
@@ -316,51 +394,34 @@ class Estimator:
         return g
 
     def kalman_update(self, m, x: np.ndarray, P: np.ndarray, nu, H, R):
-        """The linear(ised) update shared by the EKF-type filters: gate, gain, Joseph form.
+        """The linear(ised) update shared by the EKF-type filters: gate, gain, Joseph form
+        (one compiled call, :func:`kalman_kernel`; ``x`` is not needed and kept for the
+        filters' symmetry).
 
         Returns ``(Innovation, dx, P_new)``; ``dx`` and ``P_new`` are None when rejected."""
-        nu = np.asarray(nu, dtype=float)
-        S = symmetrize(H @ P @ H.T + R)
-        st = innovation_stats(nu, S)
-        if st is None:
+        nu = np.ascontiguousarray(nu, dtype=float)
+        H = np.ascontiguousarray(H, dtype=float)
+        code, nis, ll, dx, P_new, S = kalman_kernel(
+            np.ascontiguousarray(P, dtype=float), H, np.ascontiguousarray(R, dtype=float), nu
+        )
+        if code == _S_NOT_PD:
             return (
                 self.reject(m, "numerical", "innovation covariance not positive definite"),
                 None,
                 None,
             )
-        if st[0] > self.gate(nu.size):
-            return (
-                self.reject(
-                    m,
-                    "gated",
-                    f"NIS {st[0]:.3g} beyond the chi-square({nu.size}) gate {self.gate(nu.size):.3g}",
-                    nu,
-                    S,
-                    st,
-                ),
-                None,
-                None,
-            )
-        K = np.linalg.solve(S, H @ P).T  # P H^T S^-1 (S, P symmetric)
-        P_new = joseph_update(P, K, H, R)
-        if P_new is None:
+        gate = self.gate(nu.size)
+        if nis > gate:
+            detail = f"NIS {nis:.3g} beyond the chi-square({nu.size}) gate {gate:.3g}"
+            return self.reject(m, "gated", detail, nu, S, (nis, ll)), None, None
+        if code == _P_NOT_PD:
             return (
                 self.reject(m, "numerical", "updated covariance not positive definite"),
                 None,
                 None,
             )
-        dx = K @ nu
         rec = Innovation(
-            float(m.t_s),
-            m.sensor_id,
-            self.name,
-            True,
-            "",
-            "",
-            readonly(nu),
-            readonly(S),
-            st[0],
-            st[1],
+            float(m.t_s), m.sensor_id, self.name, True, "", "", readonly(nu), readonly(S), nis, ll
         )
         return rec, dx, P_new
 

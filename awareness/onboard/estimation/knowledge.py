@@ -10,7 +10,7 @@ uplinked initial knowledge only: it never sees the truth. Once per control step,
 2. routes the measurements that arrived, in time order, to the filters: gyro samples propagate
    the attitude filter (in blocks between the other attitude updates); star trackers and sun
    sensors update it (each at most every ``star_tracker_update_s`` / ``sun_sensor_update_s``:
-   their newest sample, the rest counted as not used); range, range-rate and the camera's line
+   a sensor's first sample in each period; the others are not used); range, range-rate and the camera's line
    of sight update the orbit filter; battery currents and voltages the state-of-charge
    estimator; wheel tachometers and the mass memory's fill are read as they are;
 3. returns a Knowledge at ``t_s`` with the covariances, the gyro bias and the innovation records
@@ -38,8 +38,18 @@ from sim.models.interfaces import Command, Measurement
 __all__ = ["EstimatedKnowledge", "estimated_knowledge"]
 
 
+_GROUPS: dict[str, str] = {}
+
+
 def _sensor_group(sensor_id: str) -> str:
     """Which filter a sensor feeds (by its id's prefix, the suite's naming contract)."""
+    group = _GROUPS.get(sensor_id)
+    if group is None:
+        group = _GROUPS[sensor_id] = _group_of(sensor_id)
+    return group
+
+
+def _group_of(sensor_id: str) -> str:
     if sensor_id == "gyro":
         return "gyro"
     if sensor_id.startswith("star_tracker"):
@@ -107,8 +117,8 @@ class EstimatedKnowledge:
                 gyro_w.append(m)
                 continue
             if group in ("star_tracker", "sun_sensor"):
-                self._flush_gyro(gyro_t, gyro_w)
-                if self._due(m, group):
+                if self._due(m, group):  # the gyro carries the attitude to it first
+                    self._flush_gyro(gyro_t, gyro_w)
                     if group == "sun_sensor":
                         self.attitude.set_sun_direction_i(self._u_sun_i())
                     self.attitude.update(m)
@@ -154,16 +164,19 @@ class EstimatedKnowledge:
         return Q.rotate(self.attitude.q_i_b, self._throttle * sep.max_thrust_n * sep.axis_b)
 
     def _due(self, m: Measurement, group: str) -> bool:
-        """Whether to use this sample (the newest of a sensor at most every update period)."""
-        period = (
-            self.estimation.star_tracker_update_s
-            if group == "star_tracker"
-            else self.estimation.sun_sensor_update_s
-        )
-        if m.t_s < self._next_use.get(m.sensor_id, -math.inf):
+        """Whether to use this sample: a sensor's first sample at or after each update period
+        (a sample that is invalid or not finite goes to the filter, to be rejected with its
+        reason, without using up the slot)."""
+        t = _order_key(m)[0]
+        if t < self._next_use.get(m.sensor_id, -math.inf):
             return False
-        if m.valid:  # an invalid sample does not use up the slot
-            self._next_use[m.sensor_id] = m.t_s + period - 1e-9
+        if m.valid and math.isfinite(t) and np.isfinite(np.sum(m.value)):
+            period = (
+                self.estimation.star_tracker_update_s
+                if group == "star_tracker"
+                else self.estimation.sun_sensor_update_s
+            )
+            self._next_use[m.sensor_id] = t + period - 1e-9
         return True
 
     def _flush_gyro(self, times: list[float], rows: list[Measurement]) -> None:
