@@ -1,0 +1,102 @@
+"""Filter consistency of the closed loop on estimates: NEES, ANEES and NIS over seeded runs.
+
+Runs ``--runs`` seeded closed loops of the default scenario on estimated knowledge (each with
+its own uplinked initial error, small-body ephemeris dispersion and sensor noise), samples every
+``--every`` each filter's error against the truth with its covariance, and prints per filter
+(attitude [dtheta_b, gyro bias], 6; orbit [r, v] heliocentric, 6; mean SoC, 1):
+
+* the ANEES averaged over all samples, against the two-sided 95 % chi-square band of that many
+  samples (pooled: samples at different times of one run are correlated, so this band is too
+  narrow; the per-time band below is the strict test);
+* the fraction of sample times whose ANEES (over the runs) is inside the 95 % band of
+  ``runs`` values (Bar-Shalom, Li & Kirubarajan 2001, sec. 5.4.2: about 95 % for a consistent
+  filter);
+* the mean NIS of each sensor kind against its band.
+
+It draws the ANEES against time with the bands (``--figure``).
+
+    python benchmarks/consistency.py [--runs 50] [--hours 2] [--every 60] [--skip 600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from awareness.harness.consistency import consistency_report, probe_runs
+from sim.scenario import default_scenario
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--runs", type=int, default=50)
+    p.add_argument("--hours", type=float, default=2.0)
+    p.add_argument("--every", type=float, default=60.0, help="sample period [s]")
+    p.add_argument("--skip", type=float, default=600.0, help="start sampling after [s]")
+    p.add_argument("--seed", type=int, default=1000, help="first seed")
+    p.add_argument("--figure", default="consistency.png")
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    samples = probe_runs(
+        default_scenario(),
+        range(args.seed, args.seed + args.runs),
+        3600.0 * args.hours,
+        every_s=args.every,
+        skip_s=args.skip,
+    )
+    wall = time.perf_counter() - t0
+    rep = consistency_report(samples)
+    print(
+        f"{args.runs} runs of {args.hours:g} h on estimated knowledge in {wall:.0f} s; "
+        f"samples every {args.every:g} s after {args.skip:g} s"
+    )
+    for name, f in rep["filters"].items():
+        b, pb = f["band"], f["pooled_band"]
+        print(
+            f"  {name:9s} dim {f['dim']}: ANEES {f['anees']:.3f} (pooled 95 % band "
+            f"[{pb.lo:.3f}, {pb.hi:.3f}]); per-time ANEES inside [{b.lo:.3f}, {b.hi:.3f}] at "
+            f"{100 * f['inside_fraction']:.0f} % of {f['anees_t'].size} times"
+        )
+    for kind, n in rep["nis"].items():
+        b = n["band"]
+        inside = "inside" if b.contains(n["mean"]) else "OUTSIDE"
+        print(
+            f"  NIS {kind:16s} dof {n['dof']}: mean {n['mean']:.3f} over {n['count']} "
+            f"({inside} [{b.lo:.3f}, {b.hi:.3f}])"
+        )
+    if args.figure:
+        _figure(samples.elapsed_s, rep, args.figure)
+        print(f"figure: {args.figure}")
+    return rep
+
+
+def _figure(t_s: np.ndarray, rep: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    filters = rep["filters"]
+    fig, axes = plt.subplots(len(filters), 1, figsize=(10, 2.6 * len(filters)), sharex=True)
+    for ax, (name, f) in zip(np.atleast_1d(axes), filters.items(), strict=True):
+        b = f["band"]
+        ax.plot(t_s / 3600.0, f["anees_t"], lw=1.0, label=f"ANEES over {f['runs']} runs")
+        ax.axhline(f["dim"], color="k", lw=0.8, ls=":", label=f"expected ({f['dim']})")
+        ax.axhspan(b.lo, b.hi, color="tab:green", alpha=0.15, label="95 % chi-square band")
+        ax.set_ylabel(f"{name}\nANEES [-]")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[-1].set_xlabel("time since the start of the run [h]")
+    fig.suptitle(
+        "Filter consistency in closed loop: average NEES over seeded runs against the 95 % "
+        "chi-square band (Bar-Shalom et al. 2001, sec. 5.4.2)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
