@@ -282,13 +282,10 @@ def _faults(args) -> int:
 
 
 def _schema_markdown() -> str:
-    from awareness.harness.closed_loop import ClosedLoopOnboard
-    from awareness.harness.columns import truth_columns
-    from sim.world import World
+    from awareness.harness.runner import build
 
-    world = World(default_scenario())
     lines = ["| column | unit | type | meaning |", "|---|---|---|---|"]
-    for c in truth_columns(world) + ClosedLoopOnboard(world).columns():
+    for c in build(default_scenario(), knowledge="estimated").columns():  # the default run
         names = c.names()
         shown = (
             names[0]

@@ -1,7 +1,8 @@
 """Benchmark: the closed loop's real-time factor beside the truth-only figure, in one run.
 
-Simulates the default scenario for ``--duration`` (default one day) three ways: truth only;
-truth and sensors; the closed loop (truth, sensors, flight software on perfect knowledge).
+Simulates the default scenario for ``--duration`` (default one day) four ways: truth only;
+truth and sensors; the closed loop on perfect knowledge; the closed loop on the onboard
+estimators (the default; what they cost is the difference from the line above).
 Prints wall time, real-time factor and microseconds per 0.1 s attitude tick of each, and the
 record size. For scale: a comparable Basilisk closed loop (C++) runs a day in about 3 s.
 
@@ -27,7 +28,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for label, kw in (
         ("truth only", {"with_sensors": False, "knowledge": None}),
         ("truth + sensors", {"knowledge": None}),
-        ("closed loop", {}),
+        ("closed, perfect", {"knowledge": "perfect"}),
+        ("closed, estimated", {"knowledge": "estimated"}),
     ):
         t0 = time.perf_counter()
         r = simulate(s, duration_s=duration, **kw)
@@ -44,7 +46,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             }
         )
         print(
-            f"{label:16s} {duration / 3600:5.1f} h in {wall:7.1f} s: real-time factor "
+            f"{label:18s} {duration / 3600:5.1f} h in {wall:7.1f} s: real-time factor "
             f"{duration / wall:7.0f}, {1e6 * wall / ticks:6.1f} us per tick, record "
             f"{rec_mb:.1f} MB",
             flush=True,

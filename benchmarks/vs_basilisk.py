@@ -57,7 +57,8 @@ INSTALL_HINT = (
 )
 CASES = {
     "truth": {"knowledge": None, "with_sensors": False},  # truth only
-    "closed": {},  # truth, sensors and flight software on perfect knowledge
+    "closed": {"knowledge": "perfect"},  # truth, sensors, flight software on perfect knowledge
+    "estimated": {"knowledge": "estimated"},  # ... on the onboard estimators (the default)
 }
 
 
@@ -385,10 +386,10 @@ def main(argv: list[str] | None = None) -> int:
 
     # Timed runs, Basilisk's interleaved with ours so that a change of machine load shows in
     # both: B, truth, B, closed, B (and the rest of either at the end).
-    runs: dict[str, list[dict]] = {"basilisk": [], "truth": [], "closed": []}
+    runs: dict[str, list[dict]] = {"basilisk": [], "truth": [], "closed": [], "estimated": []}
     order: list[str] = []
     for _ in range(max(args.repeat, 1)):
-        order += ["truth", "closed"]
+        order += ["truth", "closed", "estimated"]
     n_b = max(args.bsk_repeat, 1) if bsk is not None else 0
     seq: list[str] = []
     for i in range(max(len(order), n_b)):
@@ -407,6 +408,8 @@ def main(argv: list[str] | None = None) -> int:
         return statistics.median(walls) * per_day if walls else None
 
     b_day, t_day, c_day = med("basilisk"), med("truth"), med("closed")
+    e_day = med("estimated")
+    e_x = e_day / b_day if b_day else None
     t_x = t_day / b_day if b_day else None
     c_x = c_day / b_day if b_day else None
     t_ok = t_x is not None and t_x <= TRUTH_TARGET_X
@@ -448,6 +451,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{verdict(c_x, CLOSED_TARGET_X, c_ok)}"
     )
     print(
+        f"  ours closed loop (onboard estimators)     {e_day:8.2f} s   "
+        + (f"{e_x:5.2f}x Basilisk, " if e_x else "")
+        + f"{e_day / c_day:.2f}x the closed loop on perfect knowledge (no target)"
+    )
+    print(
         f"  warm-up runs of {warmup_s:g} s, numba from its on-disk cache: truth "
         f"{warm['truth']:.2f} s, closed loop {warm['closed']:.2f} s"
         + (f", Basilisk {warm['basilisk']:.3f} s" if "basilisk" in warm else "")
@@ -475,8 +483,9 @@ def main(argv: list[str] | None = None) -> int:
             "basilisk_closed_loop": b_day,
             "truth_only": t_day,
             "closed_loop": c_day,
+            "closed_loop_estimated": e_day,
         },
-        "ratio_to_basilisk": {"truth_only": t_x, "closed_loop": c_x},
+        "ratio_to_basilisk": {"truth_only": t_x, "closed_loop": c_x, "estimated": e_x},
         "targets": {
             "truth_only_max_x": TRUTH_TARGET_X,
             "truth_only_pass": t_ok if bsk else None,

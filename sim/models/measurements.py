@@ -197,7 +197,7 @@ def light_time_range(
     r_tx_at: Trajectory,
     t_rx_s: float,
     r_rx_at: Trajectory,
-    tol_s: float = 1e-11,
+    tol_s: float = 1e-9,
     max_iter: int = 20,
 ) -> tuple[float, float]:
     """One-way light-time solution: ``(range_m, t_tx_s)``.
@@ -206,8 +206,12 @@ def light_time_range(
     time (Newtonian; Moyer 2000, JPL DESCANSO Monograph 2, ch. 8; Montenbruck & Gill 2000,
     sec. 6.2.2). ``r_tx_at``/``r_rx_at`` map a time [s] to a position [m] (same origin, inertial
     axes): for a downlink the spacecraft transmits and the station receives. The iteration
-    contracts by about |v|/c ~ 1e-4 per step. Relativistic (Shapiro) delay and media delays are
-    not modelled. ``range_m`` is the geometric distance between the two events.
+    contracts by about |v|/c ~ 1e-4 per step, so stopping when a step changes the light time by
+    ``tol_s`` leaves an error of about ``tol_s |v|/c``: 1e-13 s (3e-5 m) at the default 1e-9 s.
+    A tighter ``tol_s`` can fail: near t = 1e9 s a time resolves only to ~1.2e-7 s, in which
+    the Earth moves 3.6 mm, so the light time jitters at 1e-11 s (a 1e-11 s default failed in
+    about 1 in 10^4 calls). Relativistic (Shapiro) delay and media delays are not modelled.
+    ``range_m`` is the geometric distance between the two events.
     """
     t_rx = float(t_rx_s)
     if not math.isfinite(t_rx):
@@ -240,7 +244,7 @@ def two_way_range_and_rate(
     t_rx_s: float,
     r_gs_at: Trajectory,
     v_gs_at: Trajectory,
-    tol_s: float = 1e-11,
+    tol_s: float = 1e-9,
 ) -> tuple[float, float, float, float]:
     """Two-way range and range-rate with light time: ``(range_m, range_rate_m_s, t_bounce_s, t_tx_s)``.
 
