@@ -382,7 +382,9 @@ class Estimator:
         try:
             t = float(m.t_s)
         except (TypeError, ValueError):
-            t = self.t_s  # no time of its own: the filter's (the detail says what came)
+            t = math.nan
+        if not math.isfinite(t):
+            t = self.t_s  # no usable time of its own: the filter's (the detail says what came)
         return Innovation(
             t, m.sensor_id, self.name, False, reason, f"{m.sensor_id}: {detail}", **kw
         )

@@ -98,6 +98,7 @@ class EstimatedKnowledge:
         self._propellant = float(initial.sep_propellant_kg)
         self._dry_mass = float(initial.mass_kg) - self._propellant
         self._throttle = 0.0
+        self._throttle_log: list[tuple[float, float]] = [(self._t, 0.0)]
         self._omega_sum = np.zeros(3)
         self._omega_n = 0
         self.counts: dict[str, int] = {}  # innovations by "<sensor group>:<reason or ok>"
@@ -141,27 +142,57 @@ class EstimatedKnowledge:
     # --- pieces ---------------------------------------------------------------------------
 
     def _book_commands(self, t_s: float, commands: Sequence[Command]) -> None:
-        """Propellant used over the last control period at the throttle then commanded, and
-        the throttle now (the SEP is the only propulsion the orbit filter models)."""
+        """The SEP throttle commanded at the last step acts from its command's time (the World
+        applies it from then): logged for the orbit filter's piecewise-constant thrust, and the
+        propellant used from then to ``t_s`` booked at it (the SEP is the only propulsion the
+        orbit filter models)."""
+        for c in commands:
+            if c.target == "sep" and isinstance(c.value, dict) and "throttle" in c.value:
+                self._throttle = float(c.value["throttle"]) if self._propellant > 0.0 else 0.0
+                self._throttle_log.append((float(c.t_s), self._throttle))
         sep = self.design.sep
         dt = t_s - self._t
         if self._throttle > 0.0 and dt > 0.0:
             used = self._throttle * sep.max_thrust_n / sep.exhaust_speed_m_s * dt
             self._propellant = max(0.0, self._propellant - used)
-        for c in commands:
-            if c.target == "sep" and isinstance(c.value, dict) and "throttle" in c.value:
-                self._throttle = float(c.value["throttle"]) if self._propellant > 0.0 else 0.0
 
     @property
     def mass_kg(self) -> float:
         return self._dry_mass + self._propellant
 
-    def _thrust_i(self) -> np.ndarray:
-        """The commanded SEP force [N], inertial axes, through the attitude estimate."""
+    def _thrust_i(self, throttle: float | None = None) -> np.ndarray:
+        """The SEP force [N] at ``throttle`` (default: now's), inertial axes, through the
+        attitude estimate."""
         sep = self.design.sep
-        if self._throttle == 0.0:
+        throttle = self._throttle if throttle is None else throttle
+        if throttle == 0.0:
             return np.zeros(3)
-        return Q.rotate(self.attitude.q_i_b, self._throttle * sep.max_thrust_n * sep.axis_b)
+        return Q.rotate(self.attitude.q_i_b, throttle * sep.max_thrust_n * sep.axis_b)
+
+    def _throttle_at(self, t_s: float) -> float:
+        """The throttle in force at ``t_s`` (the last logged change at or before it)."""
+        throttle = 0.0
+        for t_c, th in self._throttle_log:
+            if t_c > t_s:
+                break
+            throttle = th
+        return throttle
+
+    def _predict_orbit_to(self, t_s: float) -> None:
+        """Predict the orbit filter to ``t_s`` with the thrust piecewise constant between the
+        throttle changes (each acts from its command's time), then forget the changes before
+        the filter's new time but the one in force."""
+        if not (math.isfinite(t_s) and t_s > self.orbit.t_s):
+            return
+        for t_c, _ in self._throttle_log:
+            if self.orbit.t_s < t_c < t_s:
+                self.orbit.predict(t_c, u=self._u(self._throttle_at(self.orbit.t_s)))
+        self.orbit.predict(t_s, u=self._u(self._throttle_at(self.orbit.t_s)))
+        while len(self._throttle_log) > 1 and self._throttle_log[1][0] <= self.orbit.t_s:
+            self._throttle_log.pop(0)
+
+    def _u(self, throttle: float) -> tuple[np.ndarray, float]:
+        return self._thrust_i(throttle), self.mass_kg
 
     def _due(self, m: Measurement, group: str) -> bool:
         """Whether to use this sample: a sensor's first sample at or after each update period
@@ -206,16 +237,22 @@ class EstimatedKnowledge:
         if m.sensor_id == "nav_camera":
             est = self.attitude.estimate
             self.orbit.set_attitude(self.attitude.q_i_b, est.P[:3, :3])
-        self.orbit.update(m, u=(self._thrust_i(), self.mass_kg))
+        t = _order_key(m)[0]
+        if m.valid and np.isfinite(np.sum(m.value)):  # what the filter will not reject outright
+            self._predict_orbit_to(t)  # thrust changes in between, each from its own time
+        self.orbit.update(m, u=self._u(self._throttle_at(t)))
 
     def _commit_orbit(self, t_s: float) -> None:
         t_commit = t_s - self._orbit_lag_s
         if t_commit - self.orbit.t_s >= self._orbit_commit_s:
-            self.orbit.predict(t_commit, u=(self._thrust_i(), self.mass_kg))
+            self._predict_orbit_to(t_commit)
 
-    def _orbit_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(r_sc, v_sc, r_sb, v_sb) heliocentric at ``t_s`` and the (r, v) covariance, by a
-        second-order Taylor step from the orbit filter's time (module docstring)."""
+    def _orbit_at(
+        self, t_s: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(r_sc, v_sc, r_sb, v_sb) heliocentric at ``t_s`` by a second-order Taylor step from
+        the orbit filter's time (module docstring), and the filter's (r, v) covariance at its
+        own time (not grown over the at most ~11 s of the step: a tenth of a percent)."""
         est = self.orbit.estimate
         x = est.x
         dt = t_s - est.t_s
