@@ -616,6 +616,13 @@ def _error_panel(ax, t, err: np.ndarray, sigma: np.ndarray, scale: float, what: 
         ax.plot(t, 3 * scale * sigma[:, k], color=c, lw=0.7, ls="--")
         ax.plot(t, -3 * scale * sigma[:, k], color=c, lw=0.7, ls="--")
     ax.plot([], [], color="0.3", lw=0.7, ls="--", label="+-3 sigma (the filter's own)")
+    # Zoom on the settled part: the initial uncertainty (an uplinked 0.5 deg, a 2 % SoC) would
+    # otherwise flatten the rest. The axis spans 1.5 x the largest 3 sigma after the first 10 %.
+    settled = 3 * scale * np.nan_to_num(sigma[len(t) // 10 :], nan=0.0)
+    top = 1.5 * float(np.max(settled, initial=0.0))
+    if top > 0.0 and np.nanmax(np.abs(scale * err), initial=0.0) > top:
+        ax.set_ylim(-top, top)
+        _note(ax, "(the start is beyond the axis: zoomed on the settled filter)")
 
 
 def figure_estimation(tbl: dict, faults: Sequence[FaultWindow] = ()) -> Figure:
