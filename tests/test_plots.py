@@ -300,3 +300,40 @@ def test_plot_run_reads_the_fault_log_and_writes_every_figure(tmp_path):
     assert [p.name for p in paths] == list(figs) and all(p.stat().st_size > 10_000 for p in paths)
     with pytest.raises(FileNotFoundError, match="no record.parquet"):
         plots.plot_run(tmp_path / "nowhere")
+
+
+@pytest.fixture(scope="module")
+def estimated_table():
+    from awareness.harness.runner import simulate
+    from sim.scenario import default_scenario
+
+    return simulate(default_scenario(), duration_s=600.0).table  # on the estimators
+
+
+def test_estimation_figure_draws_each_error_inside_its_three_sigma(estimated_table):
+    fig = plots.figure_estimation(estimated_table)
+    axes = fig.axes
+    assert len(axes) == 5
+    for ax in axes:
+        assert not any(t.get_gid() == plots.EMPTY_GID for t in ax.texts), ax.get_ylabel()
+        solid = [ln for ln in ax.lines if ln.get_linestyle() == "-" and len(ln.get_xdata())]
+        dashed = [ln for ln in ax.lines if ln.get_linestyle() == "--" and len(ln.get_xdata())]
+        assert solid and len(dashed) == 2 * len(solid)  # each error with its +-3 sigma
+        # after the first minutes, every error is inside its own 3 sigma (a consistent filter
+        # leaves 3 sigma about 0.3 % of the time per axis: allow a few samples)
+        for err, hi in zip(solid, dashed[::2], strict=True):
+            y, s3 = np.asarray(err.get_ydata()), np.asarray(hi.get_ydata())
+            late = slice(len(y) // 5, None)
+            assert np.mean(np.abs(y[late]) <= s3[late]) > 0.95, ax.get_ylabel()
+    assert "+-3 sigma" in fig.texts[0].get_text() or "+-3 sigma" in fig._suptitle.get_text()
+
+
+def test_estimation_figure_only_for_runs_with_estimates(tmp_path, estimated_table):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table(estimated_table), tmp_path / "record.parquet")
+    assert "estimation.png" in plots.run_figures(tmp_path)
+    perfect = {k: v for k, v in estimated_table.items() if "_est" not in k and "sigma" not in k}
+    pq.write_table(pa.table(perfect), tmp_path / "record.parquet")
+    assert "estimation.png" not in plots.run_figures(tmp_path)
