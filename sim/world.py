@@ -142,7 +142,10 @@ class World:
         self.state = self._initial_state()
         self.orbit = OrbitPropagator(self.ephemeris, self.gm_sb, self.soi_m, self.t0_s)
         self._srp_force_i = np.zeros(3)
-        self._update_slow(first=True)
+        self._update_slow(first=True)  # the start's power state, for the first record row
+        #: The first power step (the bus and batteries over [t0, t0 + power_s]) runs at the start
+        #: of tick 0, as every later one at the start of its tick.
+        self._first_power_step = True
         self._set_orbit_anchor()
 
     # --- set-up -----------------------------------------------------------------------------
@@ -293,8 +296,9 @@ class World:
         thrusters when their command or a fault changed."""
         st = self.state
         tick = self.clock.tick
-        if tick % self.k_power == 0 and tick:
+        if tick % self.k_power == 0 and (tick or self._first_power_step):
             self._update_slow()
+            self._first_power_step = False
         if tick % self.k_comms == 0:
             self.comms.step(
                 st, Q.to_matrix_kernel(st.q_i_b), self.scenario.steps.comms_s, self.instruments_on

@@ -251,3 +251,25 @@ def test_wing_gimbal_takes_the_short_way_round():
     w.run(3.0)  # 2 deg across +-180, not 358 deg back
     assert abs(w.state.wing_angles_rad[0]) == pytest.approx(math.radians(179.0), abs=1e-9)
     assert w.state.wing_angles_rad[0] < 0.0
+
+
+def test_the_state_holds_the_battery_soc_at_its_own_time():
+    """A state stamped t holds the SoC at t and the battery current of the power step that ended
+    at t (the power updates run at the start of their tick, the first one at t0 too): so each
+    step's SoC change is that current's charge (eq:power-charge-hf, SoC_dot = eta I / (3600 Q),
+    eta = 1 on discharge, the coulombic efficiency on charge); the first second is not lost."""
+    s = with_overrides(default_scenario(), initial={"soc": 0.5})
+    w = World(s)
+    batt = w.design.battery
+    socs, currents = [], []
+    for _ in range(30):
+        socs.append(w.state.battery_soc.copy())
+        currents.append(w.state.battery_current_a.copy())
+        w.advance(w.k_power)
+    socs, currents = np.array(socs), np.array(currents)
+    assert socs[0] == pytest.approx(0.5, abs=0.0)  # the start is the scenario's SoC
+    assert np.any(np.abs(currents) > 0.1)  # something flows
+    i = currents[1:]  # the current over [t_k, t_k+1], as the state at t_k+1 holds it
+    eta = np.where(i > 0.0, batt.coulombic_efficiency, 1.0)
+    expected = eta * i * s.steps.power_s / (3600.0 * batt.capacity_ah)
+    np.testing.assert_allclose(np.diff(socs, axis=0), expected, rtol=2e-3, atol=1e-12)

@@ -4,6 +4,11 @@ Each channel reads one ``TruthState`` field (an element of it for per-array and 
 channels), which the World fills from the power model (paper eq:power-solar-lf and
 eq:power-solar-mppt for the arrays, eq:power-charge-hf for the batteries), and adds white noise,
 then quantises and saturates to the ADC full scale (:class:`sim.sensors.config.TelemetryConfig`).
+
+Timing: the World updates the power system at the start of each power tick, for the step that
+follows, so a channel sampled at a power tick t_k reads the currents and voltages of the step
+[t_k-1, t_k] just flown (the SoC is that at t_k): an averaging ADC channel, whose sample is the
+mean over its period up to its time tag (the onboard SoC estimator is told so).
 """
 
 from __future__ import annotations

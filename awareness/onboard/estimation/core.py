@@ -447,12 +447,13 @@ class Estimator:
             return self.reject(m, "not_finite", "its covariance is not finite")
         if not m.valid:
             return self.reject(m, "invalid", "the sensor flagged the sample invalid")
+        # a repeat is named as such, whether or not the filter has moved on since
+        if self._last_t_by_sensor.get(m.sensor_id) == t:
+            return self.reject(m, "duplicate", f"a sample at t_s {t!r} was already used")
         if t < self.t_s:
             return self.reject(
                 m, "out_of_order", f"t_s {t!r} is before the filter's time {self.t_s!r}"
             )
-        if self._last_t_by_sensor.get(m.sensor_id) == t:
-            return self.reject(m, "duplicate", f"a sample at t_s {t!r} was already used")
         return None
 
 

@@ -111,7 +111,7 @@ class EstimatedKnowledge:
         self._book_commands(t_s, last_commands)
         gyro_t: list[float] = []
         gyro_w: list[np.ndarray] = []
-        for m in sorted(measurements, key=_order_key):
+        for m in sorted(map(self._current_from_its_start, measurements), key=_order_key):
             group = _sensor_group(m.sensor_id)
             if group == "gyro":
                 gyro_t.append(m.t_s)
@@ -227,6 +227,18 @@ class EstimatedKnowledge:
                 self._omega_n += len(good)
         times.clear()
         rows.clear()
+
+    def _current_from_its_start(self, m: Measurement) -> Measurement:
+        """A battery current sample is the mean over the sample period that ends at its time tag
+        (the telemetry's averaging ADC, sim.sensors.power_sensors); the SoC estimator holds a
+        current from its time on, so the sample is stamped at the start of its period."""
+        if not m.sensor_id.startswith("battery_current_"):
+            return m
+        t = _order_key(m)[0]
+        if not math.isfinite(t):
+            return m  # to be rejected as it is
+        period = self.design.sensors.battery_current.period_s
+        return Measurement.trusted(t - period, m.sensor_id, m.value, m.cov, m.t_avail_s, m.valid)
 
     def _u_sun_i(self) -> np.ndarray:
         """Unit spacecraft -> Sun direction from the orbit estimate (inertial)."""
