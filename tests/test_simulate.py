@@ -320,3 +320,23 @@ def test_the_star_trackers_vectorised_block_equals_sample_by_sample(monkeypatch)
     assert 500 < len(t) < 600
     monkeypatch.setattr(StarTracker, "sample_rows", None)
     assert _run(seed=11, faults=faults, scenario=_every_sample()) == blocks
+
+
+def test_a_run_on_estimates_pickles_with_its_innovations_and_stops_with_them():
+    """A record on the estimators (the default) is plain data: it pickles, and its innovation
+    log survives the trip; a run stopped half way still carries the innovations so far."""
+    rec = simulate(default_scenario(), duration_s=30.0, seed=4)
+    twin = pickle.loads(pickle.dumps(rec))
+    assert twin == rec and twin.innovations["nis"].size == rec.innovations["nis"].size > 0
+    assert np.all(np.isfinite(rec.innovations["nis"]))
+    accepted = rec.innovations["accepted"] & (rec.innovations["dof"] > 0)
+    assert np.all(rec.innovations["nis"][accepted] >= 0.0)
+
+    from awareness.harness.runner import build
+
+    run = build(default_scenario(), seed=4, knowledge="estimated", duration_s=60.0)
+    run.start(60.0)
+    run.advance_to(150)
+    half = run.record(60.0, stop=KeyboardInterrupt())
+    assert not half.complete and "interrupted" in half.reason
+    assert 0 < half.innovations["t_s"].size and half.innovations["t_s"].max() <= run.world.t_s
