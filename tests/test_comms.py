@@ -593,3 +593,16 @@ def test_function_argument_validation():
     for fn, name in cases:
         with pytest.raises(ValueError, match=name):
             fn()
+
+
+def test_frame_error_rows_equal_the_scalar_curve():
+    """FrameErrorCurve.fer_rows (arrays, for the stochastic link model) is the same probit as
+    fer (scalar, checked): equal to rounding across the waterfall and its tails."""
+    import numpy as np
+
+    from sim.models.comms import CONCATENATED_RS_CONV_R12, TURBO_R12_K8920
+
+    x = np.linspace(-2.0, 6.0, 161)
+    for code in (TURBO_R12_K8920, CONCATENATED_RS_CONV_R12):
+        ref = np.array([code.fer(v) for v in x])
+        np.testing.assert_allclose(code.fer_rows(x), ref, rtol=1e-12, atol=1e-300)

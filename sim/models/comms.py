@@ -63,7 +63,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import ndtri
+from scipy.special import ndtr, ndtri
 
 from sim.models.constants import BOLTZMANN_DBW_K_HZ, C_M_S
 
@@ -363,6 +363,11 @@ class FrameErrorCurve:
         """Frame error rate at ``eb_n0_db`` (probability, in [0, 1])."""
         x = _check_finite("eb_n0_db", eb_n0_db)
         return 0.5 * math.erfc((x - self.mu_db) / (_SQRT2 * self.sigma_db))
+
+    def fer_rows(self, eb_n0_db: np.ndarray) -> np.ndarray:
+        """:meth:`fer` of an array, unchecked (the same probit, for distributions of many
+        points): ``Phi((mu - x) / sigma)`` = ``erfc((x - mu) / (sqrt(2) sigma)) / 2``."""
+        return ndtr((self.mu_db - np.asarray(eb_n0_db, dtype=float)) / self.sigma_db)
 
 
 #: CCSDS turbo code, rate 1/2, information block 8920 bits (CCSDS 131.0-B), on BPSK/AWGN.

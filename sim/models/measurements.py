@@ -283,10 +283,22 @@ def range_and_rate(
     ``rho = |r_sc - r_gs|``, ``rho_dot = (r_sc - r_gs).(v_sc - v_gs) / rho``: positive when
     receding. All four vectors share one origin and inertial axes.
     """
-    d = _vec("r_sc_i", r_sc_i, 3) - _vec("r_gs_i", r_gs_i, 3)
-    dv = _vec("v_sc_i", v_sc_i, 3) - _vec("v_gs_i", v_gs_i, 3)
-    rho = _norm_nonzero("r_sc_i - r_gs_i", d)
-    return rho, float(d @ dv) / rho
+    r_sc, r_gs = _vec("r_sc_i", r_sc_i, 3), _vec("r_gs_i", r_gs_i, 3)
+    _norm_nonzero("r_sc_i - r_gs_i", r_sc - r_gs)
+    out = range_and_rate_rows(
+        r_sc[None, :], _vec("v_sc_i", v_sc_i, 3)[None, :], r_gs, _vec("v_gs_i", v_gs_i, 3)
+    )[0]
+    return float(out[0]), float(out[1])
+
+
+def range_and_rate_rows(
+    r_sc_i: np.ndarray, v_sc_i: np.ndarray, r_gs_i: np.ndarray, v_gs_i: np.ndarray
+) -> np.ndarray:
+    """:func:`range_and_rate` of N states at once, unchecked (the kernel behind it, for sigma
+    points): ``r_sc_i``, ``v_sc_i`` (N, 3), the station's (3,) -> (N, 2) [m, m/s]."""
+    d = r_sc_i - r_gs_i
+    rho = np.sqrt(np.einsum("ij,ij->i", d, d))
+    return np.column_stack((rho, np.einsum("ij,ij->i", d, v_sc_i - v_gs_i) / rho))
 
 
 def range_and_rate_jacobian(
@@ -328,8 +340,19 @@ def line_of_sight_b(
     mount; ``None`` (identity) makes camera axes = body axes, hence the name. Positions share one
     origin, inertial axes. Aberration and light time (~1 ms at 300 km) are neglected.
     """
-    d = _vec("r_target_i", r_target_i, 3) - _vec("r_sc_i", r_sc_i, 3)
-    return _R_cam_i(q_i_b, q_b_cam) @ (d / _norm_nonzero("r_target_i - r_sc_i", d))
+    r_t, r_sc = _vec("r_target_i", r_target_i, 3), _vec("r_sc_i", r_sc_i, 3)
+    _norm_nonzero("r_target_i - r_sc_i", r_t - r_sc)
+    return line_of_sight_rows(r_sc[None, :], r_t[None, :], _R_cam_i(q_i_b, q_b_cam).T)[0]
+
+
+def line_of_sight_rows(
+    r_sc_i: np.ndarray, r_target_i: np.ndarray, R_i_cam: np.ndarray
+) -> np.ndarray:
+    """:func:`line_of_sight_b` of N states at once, unchecked (the kernel behind it, for sigma
+    points): ``r_sc_i``, ``r_target_i`` (N, 3), ``R_i_cam`` (3, 3) the camera-to-inertial matrix
+    -> (N, 3) unit lines of sight in camera axes (rows ``d/|d| @ R_i_cam``)."""
+    d = r_target_i - r_sc_i
+    return (d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]) @ R_i_cam
 
 
 def line_of_sight_jacobian_position(

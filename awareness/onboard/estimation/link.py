@@ -483,10 +483,9 @@ def go_back_n_throughput_bps(
 
 
 def _fer(eb_n0_db: np.ndarray, code: C.FrameErrorCurve) -> np.ndarray:
-    """``code.fer`` on an array: the same probit ``Q((x - mu) / sigma)`` as
-    sim.models.comms.FrameErrorCurve.fer (pinned by test), because that one is scalar by design
-    and the planner evaluates ~1e6 points (np.vectorize: ~0.4 us each)."""
-    return ndtr((code.mu_db - eb_n0_db) / code.sigma_db)
+    """``code.fer`` on an array (sim.models.comms.FrameErrorCurve.fer_rows: the planner
+    evaluates ~1e6 points)."""
+    return code.fer_rows(eb_n0_db)
 
 
 @dataclass(frozen=True, eq=False)

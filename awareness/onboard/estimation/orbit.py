@@ -322,19 +322,14 @@ def _dwna(T: float, var: float) -> np.ndarray:
 
 
 def _range_and_rate_rows(X: np.ndarray, r_gs_i: np.ndarray, v_gs_i: np.ndarray) -> np.ndarray:
-    """sim.models.measurements.range_and_rate of every row (N, 12) -> (N, 2), vectorised (that
-    function takes one state; tests pin the two together)."""
-    d = X[:, SC_R] - r_gs_i
-    rho = np.sqrt(np.einsum("ij,ij->i", d, d))
-    rate = np.einsum("ij,ij->i", d, X[:, SC_V] - v_gs_i) / rho
-    return np.column_stack((rho, rate))
+    """Range and range-rate of every row (N, 12) -> (N, 2) (sim.models.measurements)."""
+    return M.range_and_rate_rows(X[:, SC_R], X[:, SC_V], r_gs_i, v_gs_i)
 
 
 def _los_rows(X: np.ndarray, R_i_cam: np.ndarray) -> np.ndarray:
-    """sim.models.measurements.line_of_sight_b of every row (N, 12) -> (N, 3), camera axes,
-    vectorised (``u_cam = R_i_cam^T d/|d|``, as rows ``d/|d| @ R_i_cam``)."""
-    d = X[:, SB_R] - X[:, SC_R]
-    return (d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]) @ R_i_cam
+    """Line of sight to the small body of every row (N, 12) -> (N, 3), camera axes
+    (sim.models.measurements)."""
+    return M.line_of_sight_rows(X[:, SC_R], X[:, SB_R], R_i_cam)
 
 
 def _perpendicular_axes(u: np.ndarray) -> np.ndarray:
