@@ -310,12 +310,15 @@ class EstimationSection:
     initial_soc_sigma: float = _f(0.02, lo=0.0, lo_open=True, hi=0.5)
     # Process noise of the orbit filter.
     srp_correlation_s: float = _f(
-        3600.0,
+        1800.0,
         lo=0.0,
         lo_open=True,
         doc="unmodelled SRP as white acceleration of PSD (cannonball a)^2 times this",
     )
     thrust_error_fraction: float = _f(0.02, lo=0.0, hi=1.0, doc="1-sigma of the SEP thrust")
+    # The state-of-charge estimator's voltage model: the IR drops known to this fraction
+    # (1-sigma; a resistance that changes with temperature and age).
+    battery_resistance_rel_sigma: float = _f(0.03, lo=0.0, hi=1.0)
 
 
 @dataclass(frozen=True)

@@ -389,6 +389,12 @@ def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge
         gate_probability=gate,
     )
     battery = CoulombCountingSoC.from_design(
-        design, ns, t0_s, initial.soc, sigma_soc0=initial.soc_sigma, gate_probability=gate
+        design,
+        ns,
+        t0_s,
+        initial.soc,
+        sigma_soc0=initial.soc_sigma,
+        resistance_rel_sigma=est.battery_resistance_rel_sigma,
+        gate_probability=gate,
     )
     return EstimatedKnowledge(design, est, initial, attitude, orbit, battery)
