@@ -295,7 +295,7 @@ class EstimationSection:
     attitude_filter: str = _f("mekf", choices=("mekf", "ukf"), doc="MEKF or unscented (USQUE)")
     orbit_filter: str = _f("ekf", choices=("ekf", "ukf"))
     gate_probability: float = _f(
-        1.0 - 1e-6, lo=0.5, hi=1.0, lo_open=True, doc="chi-square gate of every update"
+        1.0 - 1e-6, lo=0.5, hi=1.0 - 1e-12, lo_open=True, doc="chi-square gate of every update"
     )
     star_tracker_update_s: float = _f(
         1.0, lo=0.0, hi=3600.0, doc="use a star tracker's newest sample at most this often"

@@ -340,3 +340,19 @@ def test_a_run_on_estimates_pickles_with_its_innovations_and_stops_with_them():
     half = run.record(60.0, stop=KeyboardInterrupt())
     assert not half.complete and "interrupted" in half.reason
     assert 0 < half.innovations["t_s"].size and half.innovations["t_s"].max() <= run.world.t_s
+
+
+@pytest.mark.parametrize(
+    ("table", "field"),
+    [
+        ({"attitude_filter": "kalman"}, "estimation.attitude_filter"),
+        ({"gate_probability": 1.0}, "estimation.gate_probability"),
+        ({"initial_position_sigma_m": 0.0}, "estimation.initial_position_sigma_m"),
+        ({"star_tracker_update_s": -1.0}, "estimation.star_tracker_update_s"),
+    ],
+)
+def test_bad_estimation_figures_are_refused_naming_the_field(table, field):
+    from sim.scenario import with_overrides
+
+    with pytest.raises(ScenarioError, match=field):
+        simulate(with_overrides(default_scenario(), estimation=table), duration_s=10.0)

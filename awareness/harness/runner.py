@@ -303,7 +303,12 @@ def build(
                 f"knowledge: must be {ESTIMATED!r}, {PERFECT!r}, None or a factory, got "
                 f"{knowledge!r}"
             )
-        onboard = ClosedLoopOnboard(world, None if knowledge == PERFECT else knowledge, seeds)
+        from awareness.onboard.estimation.core import EstimatorInputError
+
+        try:
+            onboard = ClosedLoopOnboard(world, None if knowledge == PERFECT else knowledge, seeds)
+        except EstimatorInputError as exc:  # a figure of [estimation] or the design it cannot use
+            raise ScenarioError(f"estimation: {exc}") from None
         label = onboard.knowledge_label
     return Run(scenario, world, suite, injector, onboard, seeds, tuple(specs), label)
 

@@ -300,7 +300,9 @@ def _block_ok(times, omega_rows, t_min, t_last):
 def sigma_offsets(P: np.ndarray, gamma: float, X: np.ndarray) -> bool:
     """Fill ``X`` (2n+1, n) with the sigma points about zero: ``0``, ``+gamma L[:, j]``,
     ``-gamma L[:, j]`` with ``L L^T = P`` (the order of filterpy's MerweScaledSigmaPoints).
-    False when ``P`` is not positive definite (Cholesky, written out for the 6x6 case)."""
+    False when ``P`` is not positive definite (Cholesky, written out for the 6x6 case; the same
+    loop as core._cholesky_lower, kept here because numba's on-disk cache of a kernel does not
+    notice a change in a kernel of another file that it calls)."""
     n = P.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
