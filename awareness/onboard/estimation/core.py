@@ -201,6 +201,22 @@ def _cholesky_lower(A: np.ndarray) -> tuple[bool, np.ndarray]:
 
 
 @numba.njit(cache=True)
+def _matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A B by loops (the matrices here are at most 12 x 12; numba compiles loops in a fraction
+    of the time it takes for ``@``, which binds BLAS)."""
+    n, k = A.shape
+    m = B.shape[1]
+    C = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(k):
+                acc += A[i, r] * B[r, j]
+            C[i, j] = acc
+    return C
+
+
+@numba.njit(cache=True)
 def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     """One Kalman update, compiled: ``(code, nis, log_likelihood, dx, P_new, S)``.
 
@@ -211,20 +227,17 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     reference is :func:`joseph_update` and :func:`innovation_stats` (tests pin the two)."""
     n = P.shape[0]
     m = nu.size
-    PHt = P @ H.T
-    S = H @ PHt + R
+    PHt = _matmul(P, H.T)
+    S = _matmul(H, PHt) + R
     S = 0.5 * (S + S.T)
     ok, L = _cholesky_lower(S)
     if not ok:
         return _S_NOT_PD, 0.0, 0.0, np.zeros(n), P.copy(), S
     # W = L^-1 [nu, PHt^T] by forward substitution; S^-1 = L^-T L^-1
-    B = np.empty((m, n + 1))
-    B[:, 0] = nu
-    B[:, 1:] = PHt.T
     W = np.empty((m, n + 1))
     for i in range(m):
         for c in range(n + 1):
-            acc = B[i, c]
+            acc = nu[i] if c == 0 else PHt[c - 1, i]
             for k in range(i):
                 acc -= L[i, k] * W[k, c]
             W[i, c] = acc / L[i, i]
@@ -243,12 +256,23 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
                 acc -= L[k, i] * Kt[k, c]
             Kt[i, c] = acc / L[i, i]
     K = Kt.T.copy()
-    dx = K @ nu
-    A = np.eye(n) - K @ H
-    P_new = A @ P @ A.T + K @ R @ Kt
+    dx = np.zeros(n)
+    for i in range(n):
+        for k in range(m):
+            dx[i] += K[i, k] * nu[k]
+    A = -_matmul(K, H)
+    for i in range(n):
+        A[i, i] += 1.0
+    P_new = _matmul(_matmul(A, P), A.T) + _matmul(_matmul(K, R), Kt)
     P_new = 0.5 * (P_new + P_new.T)
     ok, _ = _cholesky_lower(P_new)
     return (_OK if ok else _P_NOT_PD), nis, ll, dx, P_new, S
+
+
+def _writable(a) -> np.ndarray:
+    """A writable C-contiguous float64 array (one numba signature for every caller: a
+    read-only or strided array would compile the kernel again)."""
+    return np.require(np.asarray(a, dtype=float), requirements=("C", "W"))
 
 
 class Estimator:
@@ -401,11 +425,8 @@ class Estimator:
         filters' symmetry).
 
         Returns ``(Innovation, dx, P_new)``; ``dx`` and ``P_new`` are None when rejected."""
-        nu = np.ascontiguousarray(nu, dtype=float)
-        H = np.ascontiguousarray(H, dtype=float)
-        code, nis, ll, dx, P_new, S = kalman_kernel(
-            np.ascontiguousarray(P, dtype=float), H, np.ascontiguousarray(R, dtype=float), nu
-        )
+        nu = _writable(nu)
+        code, nis, ll, dx, P_new, S = kalman_kernel(_writable(P), _writable(H), _writable(R), nu)
         if code == _S_NOT_PD:
             return (
                 self.reject(m, "numerical", "innovation covariance not positive definite"),
