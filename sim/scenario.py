@@ -319,6 +319,9 @@ class EstimationSection:
     # The state-of-charge estimator's voltage model: the IR drops known to this fraction
     # (1-sigma; a resistance that changes with temperature and age).
     battery_resistance_rel_sigma: float = _f(0.03, lo=0.0, hi=1.0)
+    suspect_after_gated: int = _f(
+        10, lo=1, doc="a sensor gated this many times in a row is reported suspect"
+    )
 
 
 @dataclass(frozen=True)

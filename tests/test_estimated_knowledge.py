@@ -670,3 +670,22 @@ def test_unscented_filters_agree_with_mekf_and_ekf(flown):
         assert abs(a.k.soc - b.k.soc) < 0.01 * a.k.soc_sigma
         np.testing.assert_allclose(b.k.P_attitude.diagonal(), a.k.P_attitude.diagonal(), rtol=1e-3)
         np.testing.assert_allclose(b.k.P_orbit.diagonal(), a.k.P_orbit.diagonal(), rtol=1e-3)
+
+
+def test_a_sensor_the_gate_keeps_refusing_is_reported_suspect():
+    """A star-tracker bias of 0.01 rad (~34 sigma of its 3e-4 rad cross-boresight noise) is gated
+    sample after sample: after [estimation] suspect_after_gated refusals in a row the knowledge
+    says the sensor is suspect; the nominal twin says nothing."""
+    from awareness.harness.runner import build
+    from faults import faults_from_tables
+
+    s = default_scenario()
+    fault = {"target": "star_tracker_1", "kind": "bias", "onset": 60.0, "magnitude": 0.01}
+    healths = []
+    for faults in ((), faults_from_tables([fault])):
+        run = build(s, faults, seed=3, knowledge="estimated", duration_s=120.0)
+        run.start(120.0)
+        run.advance_to(round(120.0 / s.steps.attitude_s))
+        healths.append(dict(run.onboard.fsw.last_knowledge.health))
+    assert healths[0] == {}
+    assert healths[1] == {"star_tracker_1": "suspect"}

@@ -145,6 +145,13 @@ def _estimate_columns() -> list[Column]:
         Column("soc_est", "-", K(lambda k: k.soc), doc="mean over the packs"),
         Column("soc_sigma", "-", K(lambda k: k.soc_sigma)),
         Column("mass_est_kg", "kg", K(lambda k: k.mass_kg)),
+        Column(
+            "sensors_suspect",
+            "-",
+            K(lambda k: len(k.health)),
+            doc="sensors the gate keeps refusing (Knowledge.health)",
+            dtype="int",
+        ),
     ]
 
 

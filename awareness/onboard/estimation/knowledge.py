@@ -13,8 +13,9 @@ uplinked initial knowledge only: it never sees the truth. Once per control step,
    a sensor's first sample in each period; the others are not used); range, range-rate and the camera's line
    of sight update the orbit filter; battery currents and voltages the state-of-charge
    estimator; wheel tachometers and the mass memory's fill are read as they are;
-3. returns a Knowledge at ``t_s`` with the covariances, the gyro bias and the innovation records
-   of this step (for the detectors and the record).
+3. returns a Knowledge at ``t_s`` with the covariances, the gyro bias, the innovation records
+   of this step (for the detectors and the record) and the sensors' health: "suspect" for a
+   sensor whose last ``suspect_after_gated`` updates the chi-square gate refused.
 
 The orbit filter is committed to ``t_s - lag`` at most every ``orbit_commit_s`` (``lag``: the
 largest latency of the orbit sensors, so that a camera fix that arrives late is still in
@@ -102,6 +103,8 @@ class EstimatedKnowledge:
         self._omega_sum = np.zeros(3)
         self._omega_n = 0
         self.counts: dict[str, int] = {}  # innovations by "<sensor group>:<reason or ok>"
+        self._gated_in_row: dict[str, int] = {}
+        self._health: dict[str, str] = {}  # sensor -> "suspect" (module docstring)
 
     # --- the seam -------------------------------------------------------------------------
 
@@ -300,6 +303,7 @@ class EstimatedKnowledge:
         for rec in innovations:
             key = f"{_sensor_group(rec.sensor_id)}:{rec.reason or 'ok'}"
             self.counts[key] = self.counts.get(key, 0) + 1
+            self._track_gating(rec)
         return Knowledge(
             t_s=t_s,
             source=self.label,
@@ -320,7 +324,24 @@ class EstimatedKnowledge:
             P_orbit=np.array(P_orbit),
             soc_sigma=self.battery.mean_soc_sigma,
             innovations=tuple(innovations),
+            health=dict(self._health),
         )
+
+    def _track_gating(self, rec: Innovation) -> None:
+        """A sensor whose updates the gate has refused ``suspect_after_gated`` times in a row is
+        marked "suspect" in Knowledge.health until one passes again. A filter that gates out
+        every sample of a sensor is either protecting itself from a faulty sensor or has lost
+        track of the truth (after a gyro bias jump, say): which one is for the detectors and the
+        executive to decide; this only says that it is happening."""
+        sid = rec.sensor_id
+        if rec.accepted and rec.nu.size:
+            self._gated_in_row[sid] = 0
+            self._health.pop(sid, None)
+        elif rec.reason == "gated":
+            n = self._gated_in_row.get(sid, 0) + 1
+            self._gated_in_row[sid] = n
+            if n >= self.estimation.suspect_after_gated:
+                self._health[sid] = "suspect"
 
 
 def _order_key(m: Measurement) -> tuple[float, int]:
