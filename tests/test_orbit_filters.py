@@ -508,3 +508,22 @@ def test_from_design_and_relative():
     )
     with pytest.raises(EstimatorInputError, match="kind"):
         O.orbit_filter_from_design("pf", design, EPH, GM_SB, T0, X_T0, P0)
+
+
+@pytest.mark.parametrize("dt", [10.0, 60.0, 600.0])
+def test_compiled_ukf_predict_equals_filterpys(dt):
+    """OrbitUKF's predict, compiled in one call (orbit.ukf_predict_kernel), against filterpy's
+    UnscentedKalmanFilter.predict with the same sigma points, weights and batched propagation:
+    the same prior to rounding, with and without thrust."""
+    import copy
+
+    for acc in (None, (np.array([1e-2, -2e-2, 3e-3]), 178.0)):
+        f = O.OrbitUKF(T0, X_T0, prior(1e3, 1e-2, 1e3, 1e-4), EPH, GM_SB)
+        g = copy.deepcopy(f)
+        f.predict(T0 + dt, u=acc)
+        a, _ = g._control(acc)
+        g._predict_filterpy(dt, a, g.model.process_noise(dt, float(np.linalg.norm(a))))
+        np.testing.assert_allclose(f.estimate.x, g._kf.x, rtol=1e-14, atol=1e-9)
+        # covariances to rounding relative to their scale: |dP_ij| <= 1e-12 sqrt(P_ii P_jj)
+        d = np.sqrt(np.diag(g._kf.P))
+        assert np.max(np.abs(f.estimate.P - g._kf.P) / np.outer(d, d)) < 1e-12

@@ -287,6 +287,56 @@ def propagate_kernel(X, h, nsteps, gm_sun, gm_sb, acc, out):
     return ok
 
 
+@numba.njit(cache=True)
+def ukf_predict_kernel(x, P, Q, scale, Wm, Wc, h, nsteps, gm_sun, gm_sb, acc):
+    """The UKF's whole predict in one compiled call: van der Merwe's sigma points
+    ``x, x + U_j, x - U_j`` with ``U`` the columns of the Cholesky factor of ``scale P``
+    (``scale = alpha^2 (n + kappa)``: filterpy's MerweScaledSigmaPoints, same order), all
+    propagated by :func:`propagate_kernel`, and the unscented transform
+    ``x- = sum Wm_i Y_i``, ``P- = sum Wc_i (Y_i - x-)(Y_i - x-)^T + Q`` (symmetrised).
+    Returns ``(code, x-, P-)``: code 0, 1 when ``P`` is not positive definite, 2 when a
+    propagated state is not finite."""
+    n = x.size
+    A = scale * P
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not (d > 0.0 and math.isfinite(d)):
+            return 1, x.copy(), P.copy()
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            acc_ij = A[i, j]
+            for k in range(j):
+                acc_ij -= L[i, k] * L[j, k]
+            L[i, j] = acc_ij / L[j, j]
+    X = np.empty((2 * n + 1, n))
+    for i in range(n):
+        X[0, i] = x[i]
+    for j in range(n):
+        for i in range(n):
+            X[1 + j, i] = x[i] + L[i, j]
+            X[1 + n + j, i] = x[i] - L[i, j]
+    Y = np.empty_like(X)
+    if not propagate_kernel(X, h, nsteps, gm_sun, gm_sb, acc, Y):
+        return 2, x.copy(), P.copy()
+    m = np.zeros(n)
+    for r in range(2 * n + 1):
+        for i in range(n):
+            m[i] += Wm[r] * Y[r, i]
+    Pn = Q.copy()
+    for r in range(2 * n + 1):
+        for i in range(n):
+            di = Y[r, i] - m[i]
+            for j in range(i + 1):
+                Pn[i, j] += Wc[r] * di * (Y[r, j] - m[j])
+    for i in range(n):
+        for j in range(i):
+            Pn[j, i] = Pn[i, j]
+    return 0, m, Pn
+
+
 # --- the shared model ---------------------------------------------------------------------
 
 
@@ -749,6 +799,35 @@ class OrbitUKF(_OrbitFilter):
         self._set(x0, P0)
 
     def _predict(self, dt: float, acc_i: np.ndarray, Qd: np.ndarray) -> None:
+        """filterpy's UKF predict, the whole of it compiled (:func:`ukf_predict_kernel`: the
+        same sigma points, weights and transform; tests pin it to filterpy's)."""
+        kf, model = self._kf, self.model
+        h, n = model._steps(dt)
+        scale = self.alpha**2 * (N_STATE + self.kappa)
+        code, x, P = ukf_predict_kernel(
+            np.ascontiguousarray(kf.x, dtype=float),
+            np.ascontiguousarray(kf.P, dtype=float),
+            np.ascontiguousarray(Qd, dtype=float),
+            scale,
+            kf.Wm,
+            kf.Wc,
+            h,
+            n,
+            model.gm_sun,
+            model.gm_sb,
+            np.ascontiguousarray(acc_i, dtype=float),
+        )
+        if code == 2:
+            raise FloatingPointError("orbit propagation produced a non-finite state")
+        if code == 1:
+            raise FloatingPointError("orbit covariance is not positive definite")
+        kf.Q = Qd
+        kf.x, kf.P = x, P
+        kf.x_prior, kf.P_prior = x.copy(), P.copy()
+
+    def _predict_filterpy(self, dt: float, acc_i: np.ndarray, Qd: np.ndarray) -> None:
+        """The same predict through filterpy (sigma points propagated together), kept as the
+        reference of :meth:`_predict`."""
         self._kf.Q = Qd
         self._kf.predict(dt, fx=self.model.propagate, acc_i=acc_i)
         self._kf.P = symmetrize(self._kf.P)
