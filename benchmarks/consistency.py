@@ -16,6 +16,7 @@ its own uplinked initial error, small-body ephemeris dispersion and sensor noise
 It draws the ANEES against time with the bands (``--figure``).
 
     python benchmarks/consistency.py [--runs 50] [--hours 2] [--every 60] [--skip 600]
+        [--attitude-filter mekf|ukf] [--orbit-filter ekf|ukf]
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import time
 import numpy as np
 
 from awareness.harness.consistency import consistency_report, probe_runs
-from sim.scenario import default_scenario
+from sim.scenario import default_scenario, with_overrides
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -37,10 +38,16 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--skip", type=float, default=600.0, help="start sampling after [s]")
     p.add_argument("--seed", type=int, default=1000, help="first seed")
     p.add_argument("--figure", default="consistency.png")
+    p.add_argument("--attitude-filter", choices=("mekf", "ukf"), default="mekf")
+    p.add_argument("--orbit-filter", choices=("ekf", "ukf"), default="ekf")
     args = p.parse_args(argv)
+    scenario = with_overrides(
+        default_scenario(),
+        estimation={"attitude_filter": args.attitude_filter, "orbit_filter": args.orbit_filter},
+    )
     t0 = time.perf_counter()
     samples = probe_runs(
-        default_scenario(),
+        scenario,
         range(args.seed, args.seed + args.runs),
         3600.0 * args.hours,
         every_s=args.every,
@@ -49,7 +56,8 @@ def main(argv: list[str] | None = None) -> dict:
     wall = time.perf_counter() - t0
     rep = consistency_report(samples)
     print(
-        f"{args.runs} runs of {args.hours:g} h on estimated knowledge in {wall:.0f} s; "
+        f"{args.runs} runs of {args.hours:g} h on estimated knowledge "
+        f"({args.attitude_filter}, {args.orbit_filter}) in {wall:.0f} s; "
         f"samples every {args.every:g} s after {args.skip:g} s"
     )
     for name, f in rep["filters"].items():
