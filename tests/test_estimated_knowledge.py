@@ -689,3 +689,19 @@ def test_a_sensor_the_gate_keeps_refusing_is_reported_suspect():
         healths.append(dict(run.onboard.fsw.last_knowledge.health))
     assert healths[0] == {}
     assert healths[1] == {"star_tracker_1": "suspect"}
+
+
+def test_malformed_housekeeping_readings_are_ignored_not_fatal():
+    """A tachometer or memory reading of the wrong size, not numeric, or from a wheel that does
+    not exist leaves the last good value and raises nothing."""
+    ek = _ek()
+    k1 = ek.update(T0 + 1.0, _good_first_step(_lit_face()), [])
+    bad = [
+        Measurement.trusted(T0 + 1.5, "wheel_tach_1", np.zeros(0), np.eye(1), T0 + 1.5, True),
+        Measurement.trusted(T0 + 1.5, "wheel_tach_9", np.ones(1), np.eye(1), T0 + 1.5, True),
+        Measurement.trusted(T0 + 1.5, "wheel_tach_x", np.ones(1), np.eye(1), T0 + 1.5, True),
+        Measurement.trusted(T0 + 1.5, "data_stored", np.ones(2), np.eye(2), T0 + 1.5, True),
+    ]
+    k2 = ek.update(T0 + 2.0, bad, [])
+    np.testing.assert_array_equal(k2.wheel_speeds_rad_s, k1.wheel_speeds_rad_s)
+    assert k2.data_stored_bytes == k1.data_stored_bytes

@@ -10,9 +10,10 @@ uplinked initial knowledge only: it never sees the truth. Once per control step,
 2. routes the measurements that arrived, in time order, to the filters: gyro samples propagate
    the attitude filter (in blocks between the other attitude updates); star trackers and sun
    sensors update it (each at most every ``star_tracker_update_s`` / ``sun_sensor_update_s``:
-   a sensor's first sample in each period; the others are not used); range, range-rate and the camera's line
-   of sight update the orbit filter; battery currents and voltages the state-of-charge
-   estimator; wheel tachometers and the mass memory's fill are read as they are;
+   a sensor's first sample in each period; the others are not used); range, range-rate and
+   the camera's line of sight update the orbit filter; battery currents and voltages the
+   state-of-charge estimator; wheel tachometers and the mass memory's fill are read as they
+   are (a reading that is not one finite number, or flagged invalid, is ignored);
 3. returns a Knowledge at ``t_s`` with the covariances, the gyro bias, the innovation records
    of this step (for the detectors and the record) and the sensors' health: "suspect" for a
    sensor whose last ``suspect_after_gated`` updates the chi-square gate refused.
@@ -112,17 +113,15 @@ class EstimatedKnowledge:
         self, t_s: float, measurements: Sequence[Measurement], last_commands: Sequence[Command]
     ) -> Knowledge:
         self._book_commands(t_s, last_commands)
-        gyro_t: list[float] = []
-        gyro_w: list[np.ndarray] = []
+        gyro: list[Measurement] = []  # gathered, to propagate in one block
         for m in sorted(map(self._current_from_its_start, measurements), key=_order_key):
             group = _sensor_group(m.sensor_id)
             if group == "gyro":
-                gyro_t.append(m.t_s)
-                gyro_w.append(m)
+                gyro.append(m)
                 continue
             if group in ("star_tracker", "sun_sensor"):
                 if self._due(m, group):  # the gyro carries the attitude to it first
-                    self._flush_gyro(gyro_t, gyro_w)
+                    self._flush_gyro(gyro)
                     if group == "sun_sensor":
                         self.attitude.set_sun_direction_i(self._u_sun_i())
                     self.attitude.update(m)
@@ -131,13 +130,15 @@ class EstimatedKnowledge:
             elif group == "battery":
                 self.battery.update(m)
             elif group == "wheel_tach":
-                k = int(m.sensor_id.rsplit("_", 1)[1]) - 1
-                if m.valid and np.isfinite(m.value[0]) and 0 <= k < self._wheel_speeds.size:
-                    self._wheel_speeds[k] = m.value[0]
+                k = _wheel_index(m.sensor_id)
+                v = _reading(m)
+                if v is not None and 0 <= k < self._wheel_speeds.size:
+                    self._wheel_speeds[k] = v
             elif group == "data_stored":
-                if m.valid and np.isfinite(m.value[0]):
-                    self._data_stored = float(m.value[0])
-        self._flush_gyro(gyro_t, gyro_w)
+                v = _reading(m)
+                if v is not None:
+                    self._data_stored = v
+        self._flush_gyro(gyro)
         self._commit_orbit(t_s)
         self._t = t_s
         return self._knowledge(t_s)
@@ -213,7 +214,7 @@ class EstimatedKnowledge:
             self._next_use[m.sensor_id] = t + period - 1e-9
         return True
 
-    def _flush_gyro(self, times: list[float], rows: list[Measurement]) -> None:
+    def _flush_gyro(self, rows: list[Measurement]) -> None:
         """Propagate the attitude over the gyro samples gathered (one compiled block; the filter
         itself falls back to sample by sample and records any it rejects)."""
         if not rows:
@@ -228,7 +229,6 @@ class EstimatedKnowledge:
             if np.all(np.isfinite(w)):
                 self._omega_sum += (w - self.attitude.bias_rad_s).sum(axis=0)
                 self._omega_n += len(good)
-        times.clear()
         rows.clear()
 
     def _current_from_its_start(self, m: Measurement) -> Measurement:
@@ -342,6 +342,23 @@ class EstimatedKnowledge:
             self._gated_in_row[sid] = n
             if n >= self.estimation.suspect_after_gated:
                 self._health[sid] = "suspect"
+
+
+def _reading(m: Measurement) -> float | None:
+    """The one finite number a valid housekeeping reading holds, or None."""
+    try:
+        v = np.asarray(m.value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if not m.valid or v.size != 1 or not math.isfinite(float(v.flat[0])):
+        return None
+    return float(v.flat[0])
+
+
+def _wheel_index(sensor_id: str) -> int:
+    """0-based wheel of ``wheel_tach_<k>`` (-1 for an id that names none)."""
+    tail = sensor_id.rsplit("_", 1)[1]
+    return int(tail) - 1 if tail.isdigit() else -1
 
 
 def _order_key(m: Measurement) -> tuple[float, int]:
