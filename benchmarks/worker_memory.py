@@ -5,6 +5,7 @@ worker would), and prints the resident set size after each run and the growth pe
 the first (which pays for imports and caches).
 
     python benchmarks/worker_memory.py [--runs 8] [--duration 30min] [--closed-loop]
+        [--knowledge estimated|perfect]
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import gc
 import resource
 import sys
 
-from awareness.harness.runner import PERFECT, simulate
+from awareness.harness.runner import simulate
 from sim.scenario import default_scenario, parse_duration_s
 
 
@@ -33,10 +34,16 @@ def main(argv: list[str] | None = None) -> list[float]:
     p.add_argument("--runs", type=int, default=8)
     p.add_argument("--duration", default="30min")
     p.add_argument("--closed-loop", action="store_true")
+    p.add_argument(
+        "--knowledge",
+        choices=("estimated", "perfect"),
+        default="estimated",
+        help="what the closed loop flies on (with --closed-loop)",
+    )
     args = p.parse_args(argv)
     duration = parse_duration_s(args.duration)
     base = default_scenario()
-    knowledge = PERFECT if args.closed_loop else None
+    knowledge = args.knowledge if args.closed_loop else None
     sizes = []
     for k in range(args.runs):
         result = simulate(base, seed=1000 + k, duration_s=duration, knowledge=knowledge)
