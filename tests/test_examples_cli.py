@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 import pytest
 
 from awareness.cli import main as cli
@@ -92,3 +93,24 @@ def test_fidelity_mismatch_example(tmp_path):
     assert s["rows"] > 50
     assert 0.0 < s["total_bias_rel"] < 0.10
     assert (tmp_path / "fidelity_mismatch.png").stat().st_size > 20_000
+
+
+@pytest.mark.slow
+def test_fault_mix_example_runs_on_estimates_without_a_nan():
+    """examples/fault_mix.toml, 45 min of it (five of its six faults act): sensor faults while
+    the flight software flies on its estimators; the run completes, every estimate stays finite
+    and the faulty samples are gated or rejected with their reasons."""
+    from awareness.harness.runner import simulate
+    from faults import load_faults
+    from sim.scenario import default_scenario
+
+    specs = load_faults(Path(__file__).resolve().parents[1] / "examples" / "fault_mix.toml")
+    with pytest.warns(UserWarning, match="never act"):  # the loss of track, at 1 h
+        rec = simulate(default_scenario(), specs, duration_s=2700.0, seed=5, allow_late_faults=True)
+    assert rec.complete
+    for name, col in rec.table.items():
+        if "_est" in name or name.startswith("sigma_") or name == "soc_sigma":
+            assert np.all(np.isfinite(col)), name
+    inn = rec.innovations
+    gated = set(inn["sensor_id"][inn["reason"] == "gated"].tolist())
+    assert {"star_tracker_1", "radiometric"} <= gated  # stuck, and spikes of 500 m
