@@ -277,7 +277,9 @@ def test_measurement_jacobians_against_differences(sensor):
         mm = m.camera(
             x, Q_I_B, np.zeros((3, 3)), M.line_of_sight_b(x[0:3], x[6:9], Q_I_B, Q_B_CAM), np.eye(3)
         )
-    steps = np.r_[np.full(3, 1.0), np.full(3, 1e-4), np.full(3, 1.0), np.full(3, 1e-4)]
+    # velocity steps of 1 cm/s: the range (1e11 m) moves by metres through the light time, far
+    # above its rounding
+    steps = np.r_[np.full(3, 1.0), np.full(3, 1e-2), np.full(3, 1.0), np.full(3, 1e-2)]
     D = np.diag(steps)
     Z = mm.h_rows(np.vstack([x + D, x - D]))
     num = (Z[:12] - Z[12:]).T / (2 * steps)
@@ -527,3 +529,29 @@ def test_compiled_ukf_predict_equals_filterpys(dt):
         # covariances to rounding relative to their scale: |dP_ij| <= 1e-12 sqrt(P_ii P_jj)
         d = np.sqrt(np.diag(g._kf.P))
         assert np.max(np.abs(f.estimate.P - g._kf.P) / np.outer(d, d)) < 1e-12
+
+
+def test_radiometric_model_follows_the_full_light_time_solution_off_the_mean():
+    """The linearised radiometric model (the prediction at the mean plus the variation of the
+    bounce-time geometry) against the full light-time solution at a perturbed state: within a
+    few centimetres (the light time's own change with a 1 km error, against a 1 m noise) and a
+    micrometre per second for 1 km and 1 cm/s errors, where leaving out the bounce's -tau v (the
+    instantaneous geometry at reception) misses by metres."""
+    m = model()
+    t = T0 + 600.0
+    x = truth(3600.0)(t)
+    at = lambda xx: m.radiometric(xx, t, np.zeros(3), np.zeros(2), np.eye(2))  # noqa: E731
+    base = at(x)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        d = np.zeros(12)
+        d[0:3] = 1e3 * rng.normal(size=3) / math.sqrt(3)
+        d[3:6] = 1e-2 * rng.normal(size=3) / math.sqrt(3)
+        full = at(x + d).h_rows((x + d)[None, :])[0]  # exact at its own mean
+        lin = base.h_rows((x + d)[None, :])[0]
+        assert abs(full[0] - lin[0]) < 0.1 and abs(full[1] - lin[1]) < 1e-6
+    # the velocity partial is the light time: d rho / d v = -tau u (tau ~ 1e2 s here)
+    H = base.jacobian(x)
+    u = H[0, 0:3]
+    tau = -float(H[0, 3:6] @ u)
+    assert 10.0 < tau < 2000.0

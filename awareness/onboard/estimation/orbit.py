@@ -52,9 +52,13 @@ Measurements
   centre, ``t_s`` the reception time (sim.sensors.nav_sensors.Radiometric). The prediction at
   the mean ``x`` is sim.models.measurements.two_way_range_and_rate, the spacecraft's earlier
   positions from the same RK4 run backwards (thrust held), the Earth's from the ephemeris. The
-  light-time partials are neglected (relative size |v|/c ~ 1e-4): the model is
-  ``h(x') = h_lt(x) + g(x') - g(x)`` with ``g`` the instantaneous geometric range and rate at the
-  reception time (sim.models.measurements.range_and_rate, Jacobian ``range_and_rate_jacobian``).
+  model is ``h(x') = h_lt(x) + g(x') - g(x)`` with ``g`` the geometric range and rate of the
+  spacecraft at the bounce, a light time ``tau`` before reception, ``r_b = r - tau v``, from the
+  station at reception (sim.models.measurements.range_and_rate_rows, Jacobian
+  ``range_and_rate_jacobian`` chained with ``d r_b / d v = -tau I``). That velocity partial
+  ``-tau u^T`` is what matters (tau ~ 100-500 s: a mm/s error moves the range by as much as its
+  1 m noise; without it the NIS of 50 closed-loop runs was 7 % low); what is still neglected is
+  the change of tau itself with the state (relative size |v|/c ~ 1e-4).
 * ``"nav_camera"``: the unit line of sight to the small body in camera axes
   (sim.models.measurements.line_of_sight_b, the truth of sim.sensors.nav_sensors.NavCamera),
   needing the attitude: :meth:`set_attitude` (``q_i_b`` and the covariance of the body-axes
@@ -476,7 +480,7 @@ class OrbitModel:
             return s
 
         earth = self.ephemeris.earth_state_i
-        rho, rate, _, _ = M.two_way_range_and_rate(
+        rho, rate, t_bounce, _ = M.two_way_range_and_rate(
             lambda t: sc(t)[SC_R],
             lambda t: sc(t)[SC_V],
             t_s,
@@ -485,16 +489,25 @@ class OrbitModel:
             tol_s=_LIGHT_TIME_TOL_S,
         )
         r_gs, v_gs = earth(t_s)
-        offset = np.array([rho, rate]) - _range_and_rate_rows(x[None, :], r_gs, v_gs)[0]
+        # How the measurement varies with the state (at t_s): through the spacecraft at the
+        # bounce, a light time tau earlier, r_b = r - tau v (the velocity partial -tau u^T of
+        # the range matters: tau v_err is metres for tau ~ 100 s and mm/s errors, against a 1 m
+        # range noise); the mean's full light-time solution is kept exactly by the offset.
+        tau = t_s - t_bounce
+
+        def geometric(X: np.ndarray) -> np.ndarray:
+            return M.range_and_rate_rows(X[:, SC_R] - tau * X[:, SC_V], X[:, SC_V], r_gs, v_gs)
+
+        offset = np.array([rho, rate]) - geometric(x[None, :])[0]
 
         def jacobian(xl: np.ndarray) -> np.ndarray:
+            Hb = M.range_and_rate_jacobian(xl[SC_R] - tau * xl[SC_V], xl[SC_V], r_gs, v_gs)
             H = np.zeros((2, N_STATE))
-            H[:, 0:6] = M.range_and_rate_jacobian(xl[SC_R], xl[SC_V], r_gs, v_gs)
+            H[:, 0:3] = Hb[:, 0:3]
+            H[:, 3:6] = Hb[:, 3:6] - tau * Hb[:, 0:3]  # d r_b / d v = -tau I
             return H
 
-        return MeasurementModel(
-            z, R, lambda X: _range_and_rate_rows(X, r_gs, v_gs) + offset, jacobian
-        )
+        return MeasurementModel(z, R, lambda X: geometric(X) + offset, jacobian)
 
     def camera(
         self, x: np.ndarray, q_i_b: np.ndarray, P_att: np.ndarray, z: np.ndarray, R: np.ndarray
