@@ -315,6 +315,9 @@ class EstimationSection:
         lo_open=True,
         doc="unmodelled SRP as white acceleration of PSD (cannonball a)^2 times this",
     )
+    srp_cross_fraction: float = _f(
+        0.25, lo=0.0, hi=1.0, doc="the SRP noise across the Sun line, a fraction of along it"
+    )
     thrust_error_fraction: float = _f(0.02, lo=0.0, hi=1.0, doc="1-sigma of the SEP thrust")
     # The state-of-charge estimator's voltage model: the IR drops known to this fraction
     # (1-sigma; a resistance that changes with temperature and age).

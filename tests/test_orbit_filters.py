@@ -555,3 +555,22 @@ def test_radiometric_model_follows_the_full_light_time_solution_off_the_mean():
     u = H[0, 0:3]
     tau = -float(H[0, 3:6] @ u)
     assert 10.0 < tau < 2000.0
+
+
+def test_srp_process_noise_is_larger_along_the_sun_line():
+    """Q's SRP part is psd (f I + (1 - f) s s^T) per axis pair (Bar-Shalom eq. 6.2.2-12 along
+    each principal axis): the velocity variance over T is psd T along the Sun line s and
+    f psd T across it; f = 1 is the isotropic model."""
+    psd, f, T = 2e-11, 0.25, 60.0
+    m = model(process_noise=O.OrbitProcessNoise(psd, 0.0, 0.0, f))
+    r = np.array([1.0, 2.0, -0.5]) * 1e11
+    s = r / np.linalg.norm(r)
+    across = np.cross(s, [0.0, 0.0, 1.0])
+    across /= np.linalg.norm(across)
+    Qv = m.process_noise(T, 0.0, r)[3:6, 3:6]
+    assert float(s @ Qv @ s) == pytest.approx(psd * T, rel=1e-12)
+    assert float(across @ Qv @ across) == pytest.approx(f * psd * T, rel=1e-12)
+    iso = model(process_noise=O.OrbitProcessNoise(psd, 0.0, 0.0, 1.0))
+    np.testing.assert_allclose(iso.process_noise(T, 0.0, r), iso.process_noise(T, 0.0), rtol=0)
+    with pytest.raises(EstimatorInputError, match="srp_cross_fraction"):
+        O.OrbitProcessNoise(psd, 0.0, 0.0, 1.5)

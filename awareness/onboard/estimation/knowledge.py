@@ -414,6 +414,7 @@ def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge
             design.srp_area_m2, design.wet_mass_kg, correlation_s=est.srp_correlation_s
         ),
         sigma_thrust_frac=est.thrust_error_fraction,
+        srp_cross_fraction=est.srp_cross_fraction,
     )
     orbit = orbit_filter_from_design(
         est.orbit_filter,

@@ -223,10 +223,17 @@ class OrbitProcessNoise:
     psd_srp_m2_s3: float = DEFAULT_PSD_SRP_M2_S3
     sigma_thrust_frac: float = 0.02
     psd_sb_m2_s3: float = 0.0
+    #: SRP acts mostly along the Sun line: the PSD across it is this fraction of the PSD along it
+    #: (1: isotropic).
+    srp_cross_fraction: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("psd_srp_m2_s3", "sigma_thrust_frac", "psd_sb_m2_s3"):
+        for name in ("psd_srp_m2_s3", "sigma_thrust_frac", "psd_sb_m2_s3", "srp_cross_fraction"):
             _positive(f"process_noise.{name}", getattr(self, name), allow_zero=True)
+        if self.srp_cross_fraction > 1.0:
+            raise EstimatorInputError(
+                f"process_noise.srp_cross_fraction: must be in [0, 1], got {self.srp_cross_fraction}"
+            )
 
 
 # --- the compiled dynamics: one kernel for the mean, the sigma points and the light time ------
@@ -456,13 +463,23 @@ class OrbitModel:
             X = self.propagate(X, h, acc_i)
         return X[0], Phi
 
-    def process_noise(self, dt: float, thrust_acc_m_s2: float) -> np.ndarray:
-        """``Q`` (12x12) over ``dt`` with a commanded acceleration of ``thrust_acc_m_s2``."""
+    def process_noise(
+        self, dt: float, thrust_acc_m_s2: float, r_sc_sun_i: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``Q`` (12x12) over ``dt`` with a commanded acceleration of ``thrust_acc_m_s2``. The
+        SRP part is ``psd (f I + (1 - f) s s^T)`` per unit time, ``s`` the Sun line at
+        ``r_sc_sun_i`` and ``f = srp_cross_fraction`` (1: isotropic; None position: isotropic)."""
         nz = self.noise
         Qd = np.zeros((N_STATE, N_STATE))
-        Qd[0:6, 0:6] = _cwna(dt, nz.psd_srp_m2_s3) + _dwna(
-            dt, (nz.sigma_thrust_frac * thrust_acc_m_s2) ** 2
-        )
+        f = nz.srp_cross_fraction
+        if f == 1.0 or r_sc_sun_i is None:
+            srp = _cwna(dt, nz.psd_srp_m2_s3)
+        else:
+            s_i = np.asarray(r_sc_sun_i, dtype=float)
+            s_i = s_i / math.sqrt(float(s_i @ s_i))
+            Qa = nz.psd_srp_m2_s3 * (f * np.eye(3) + (1.0 - f) * np.outer(s_i, s_i))
+            srp = np.kron([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]], Qa)
+        Qd[0:6, 0:6] = srp + _dwna(dt, (nz.sigma_thrust_frac * thrust_acc_m_s2) ** 2)
         Qd[6:12, 6:12] = _cwna(dt, nz.psd_sb_m2_s3)
         return Qd
 
@@ -646,7 +663,7 @@ class _OrbitFilter(Estimator):
         acc, a = self._control(u)
         dt = t_s - self.t_s
         try:
-            self._predict(dt, acc, self.model.process_noise(dt, a))
+            self._predict(dt, acc, self.model.process_noise(dt, a, self._mean()[SC_R]))
         except FloatingPointError:
             raise EstimatorInputError(
                 f"{self.name}.predict: the state propagated to t_s = {t_s!r} is not finite"
