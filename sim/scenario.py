@@ -656,6 +656,13 @@ def default_scenario() -> Scenario:
     return scenario_from_dict(tomllib.loads(path.read_text()))
 
 
+def undispersed(s: Scenario) -> Scenario:
+    """``s`` with its small body exactly on its elements (``small_body.ephemeris_sigma_*`` 0):
+    the truth then depends on the seed only through the sensors' noise and the uplinked
+    initial error."""
+    return with_overrides(s, small_body={"ephemeris_sigma_m": 0.0, "ephemeris_sigma_m_s": 0.0})
+
+
 def with_overrides(s: Scenario, **sections: dict) -> Scenario:
     """A copy of ``s`` with some fields replaced (tables merge field by field, at any depth),
     validated again.

@@ -19,7 +19,7 @@ from awareness.onboard.estimation.core import (
     EstimatorInputError,
     chi2_gate,
     joseph_update,
-    time_ordered,
+    time_key,
 )
 from sim.models.interfaces import Measurement
 
@@ -43,7 +43,7 @@ class RandomWalk(Estimator):
         if z.shape != (1,):
             return self.reject(m, "shape", f"value of shape {z.shape}, expected (1,)")
         H = np.eye(1)
-        rec, dx, P = self.kalman_update(m, self.x, self.P, z - self.x, H, m.cov)
+        rec, dx, P = self.kalman_update(m, self.P, z - self.x, H, m.cov)
         if rec.accepted:
             self.x, self.P = self.x + dx, P
         return rec
@@ -131,9 +131,10 @@ def test_joseph_update_refuses_a_covariance_that_is_not_positive_definite():
     assert joseph_update(P, np.array([[math.nan], [0.0]]), H, np.eye(1)) is None
 
 
-def test_time_ordered_puts_bad_times_first():
+def test_time_key_puts_bad_times_first():
     ms = [meas(3.0, 0), meas(1.0, 0), meas(math.nan, 0)]
-    assert [m.t_s for m in time_ordered(ms)][1:] == [1.0, 3.0]
+    assert [m.t_s for m in sorted(ms, key=time_key)][1:] == [1.0, 3.0]
+    assert time_key(meas(2.5, 0)) == 2.5 and time_key(meas(math.inf, 0)) == -math.inf
 
 
 @pytest.mark.parametrize(("n", "m"), [(1, 1), (6, 3), (12, 2), (3, 1)])

@@ -16,16 +16,7 @@ import numpy as np
 import pytest
 
 from awareness.harness.runner import simulate
-from sim.scenario import default_scenario, with_overrides
-
-
-def undispersed():
-    """The default scenario with its small body exactly on its elements (no ephemeris
-    dispersion), as the reference records were made before dispersions existed."""
-    return with_overrides(
-        default_scenario(), small_body={"ephemeris_sigma_m": 0.0, "ephemeris_sigma_m_s": 0.0}
-    )
-
+from sim.scenario import default_scenario, undispersed
 
 DATA = Path(__file__).parent / "data"
 
@@ -53,7 +44,7 @@ def test_two_hour_record_matches_the_reference(case):
     ref = np.load(DATA / f"reference_2h_{case}.npz")
     truth = case == "truth"
     rec = simulate(
-        undispersed(),
+        undispersed(default_scenario()),  # as the reference was made before dispersions
         duration_s=7200.0,
         knowledge=None if truth else "perfect",
         with_sensors=not truth,

@@ -14,21 +14,11 @@ import pytest
 from awareness.harness.record import RunRecord
 from awareness.harness.runner import RunStopped, simulate
 from faults import FaultSpecError, faults_from_tables
-from sim.scenario import ScenarioError, default_scenario
+from sim.scenario import ScenarioError, default_scenario, undispersed
 from sim.world import World
 
 DURATION_S = 60.0
 GYRO_BIAS = {"target": "gyro", "kind": "bias", "onset": 20.0, "magnitude": 0.01}
-
-
-def _undispersed():
-    """The default scenario without its per-run small-body ephemeris dispersion, so that only
-    the sensor noise depends on the seed (on perfect knowledge)."""
-    from sim.scenario import with_overrides
-
-    return with_overrides(
-        default_scenario(), small_body={"ephemeris_sigma_m": 0.0, "ephemeris_sigma_m_s": 0.0}
-    )
 
 
 def _run(seed=None, faults=(), scenario=None, **kw) -> RunRecord:
@@ -36,7 +26,7 @@ def _run(seed=None, faults=(), scenario=None, **kw) -> RunRecord:
     noise cannot change."""
     kw.setdefault("knowledge", "perfect")
     return simulate(
-        scenario or _undispersed(),
+        scenario or undispersed(default_scenario()),
         faults,
         seed=seed,
         duration_s=DURATION_S,

@@ -163,7 +163,7 @@ def consistency_report(samples: ConsistencySamples, probability: float = 0.95) -
             continue
         ok = log["accepted"] & (log["dof"] > 0)
         for sid, nis, dof in zip(log["sensor_id"][ok], log["nis"][ok], log["dof"][ok], strict=True):
-            pools.setdefault(f"{_sensor_kind(str(sid))}", []).append((nis, int(dof)))
+            pools.setdefault(_sensor_kind(str(sid)), []).append((nis, int(dof)))
     for kind, rows in sorted(pools.items()):
         nis = np.array([r[0] for r in rows])
         dof = rows[0][1]

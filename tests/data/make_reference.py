@@ -15,16 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from awareness.harness.runner import simulate
-from sim.scenario import default_scenario, with_overrides
-
-
-def undispersed():
-    """The default scenario with its small body exactly on its elements (no ephemeris
-    dispersion), as the reference records were made before dispersions existed."""
-    return with_overrides(
-        default_scenario(), small_body={"ephemeris_sigma_m": 0.0, "ephemeris_sigma_m_s": 0.0}
-    )
-
+from sim.scenario import default_scenario, undispersed
 
 COLUMNS = (
     "t_s", "elapsed_s", "r_sc_sb_i_", "v_sc_sb_i_", "q_i_b_", "omega_b_", "wheel_speed_",
@@ -36,7 +27,7 @@ COLUMNS = (
 def main(case: str) -> None:
     truth = case == "truth"
     r = simulate(
-        undispersed(),
+        undispersed(default_scenario()),  # as the reference was made before dispersions
         duration_s=7200.0,
         knowledge=None if truth else "perfect",
         with_sensors=not truth,

@@ -118,7 +118,6 @@ _UNIT_TOL = 1e-3
 _EMPTY_NU = readonly(np.zeros(0))
 _EMPTY_S = readonly(np.zeros((0, 0)))
 _ZERO3x3 = readonly(np.zeros((3, 3)))
-_ZERO6 = readonly(np.zeros(_N))
 _H_STAR = readonly(np.hstack([np.eye(3), np.zeros((3, 3))]))
 
 
@@ -812,7 +811,7 @@ class AttitudeMEKF(_AttitudeFilter):
         )
 
     def _update_star(self, m: Measurement, z_b: np.ndarray, R_b: np.ndarray) -> Innovation:
-        return self._apply(*self.kalman_update(m, _ZERO6, self._P, z_b, _H_STAR, R_b))
+        return self._apply(*self.kalman_update(m, self._P, z_b, _H_STAR, R_b))
 
     def _update_sun(
         self, m: Measurement, y: float, n_b: np.ndarray, s_b: np.ndarray, h: float, R: np.ndarray
@@ -820,7 +819,7 @@ class AttitudeMEKF(_AttitudeFilter):
         H = np.zeros((1, _N))
         H[0, :3] = M.sun_sensors_jacobian(s_b, n_b[None, :], self.sun_fov_half_angle_rad)[0]
         nu = np.array([y - h])
-        return self._apply(*self.kalman_update(m, _ZERO6, self._P, nu, H, R))
+        return self._apply(*self.kalman_update(m, self._P, nu, H, R))
 
 
 class AttitudeUKF(_AttitudeFilter):
@@ -883,7 +882,7 @@ class AttitudeUKF(_AttitudeFilter):
         Pxz = (dX.T * wc) @ dZ
         H = np.linalg.solve(self._P, Pxz).T
         R_eff = symmetrize(R + Pzz - H @ Pxz)
-        rec, dx, P_new = self.kalman_update(m, x_bar, self._P, z - z_bar, H, R_eff)
+        rec, dx, P_new = self.kalman_update(m, self._P, z - z_bar, H, R_eff)
         return self._apply(rec, None if dx is None else x_bar + dx, P_new)
 
     def _update_star(self, m: Measurement, z_b: np.ndarray, R_b: np.ndarray) -> Innovation:

@@ -440,7 +440,6 @@ class CoulombCountingSoC(Estimator):
         x = np.array(p.mean())
         rec, dx, P_new = self.kalman_update(
             m,
-            x,
             np.array(p.cov()),
             np.array([y - (ocv + ir0 + p.v)]),
             np.array([[slope, -self._r0, 1.0]]),

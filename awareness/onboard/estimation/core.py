@@ -34,7 +34,6 @@ the gate off.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numba
@@ -53,7 +52,7 @@ __all__ = [
     "kalman_kernel",
     "readonly",
     "symmetrize",
-    "time_ordered",
+    "time_key",
 ]
 
 #: Why a measurement can be rejected (Innovation.reason).
@@ -419,10 +418,9 @@ class Estimator:
             g = self._gates[dof] = chi2_gate(dof, self.gate_probability)
         return g
 
-    def kalman_update(self, m, x: np.ndarray, P: np.ndarray, nu, H, R):
+    def kalman_update(self, m, P: np.ndarray, nu, H, R):
         """The linear(ised) update shared by the EKF-type filters: gate, gain, Joseph form
-        (one compiled call, :func:`kalman_kernel`; ``x`` is not needed and kept for the
-        filters' symmetry).
+        (one compiled call, :func:`kalman_kernel`).
 
         Returns ``(Innovation, dx, P_new)``; ``dx`` and ``P_new`` are None when rejected."""
         nu = _writable(nu)
@@ -478,15 +476,11 @@ class Estimator:
         return None
 
 
-def time_ordered(ms: Sequence) -> list:
-    """``ms`` sorted by time of validity (stable; a time that is not a number sorts first, to
-    be rejected as ``"not_finite"``): the order an estimator must see them in."""
-
-    def key(m) -> float:
-        try:
-            t = float(m.t_s)
-        except (TypeError, ValueError):
-            return -math.inf
-        return t if math.isfinite(t) else -math.inf
-
-    return sorted(ms, key=key)
+def time_key(m) -> float:
+    """A measurement's time of validity as a float, ``-inf`` when it is not a finite number
+    (so that sorting by it puts such a measurement first, to be rejected as ``"not_finite"``)."""
+    try:
+        t = float(m.t_s)
+    except (TypeError, ValueError):
+        return -math.inf
+    return t if math.isfinite(t) else -math.inf

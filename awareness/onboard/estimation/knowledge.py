@@ -31,7 +31,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from awareness.onboard.estimation.core import Innovation
+from awareness.onboard.estimation.core import Innovation, time_key
 from awareness.onboard.knowledge import InitialKnowledge, Knowledge
 from sim.models import quaternion as Q
 from sim.models.constants import GM_SUN_M3_S2
@@ -202,7 +202,7 @@ class EstimatedKnowledge:
         """Whether to use this sample: a sensor's first sample at or after each update period
         (a sample that is invalid or not finite goes to the filter, to be rejected with its
         reason, without using up the slot)."""
-        t = _order_key(m)[0]
+        t = time_key(m)
         if t < self._next_use.get(m.sensor_id, -math.inf):
             return False
         if m.valid and math.isfinite(t) and np.isfinite(np.sum(m.value)):
@@ -237,7 +237,7 @@ class EstimatedKnowledge:
         current from its time on, so the sample is stamped at the start of its period."""
         if not m.sensor_id.startswith("battery_current_"):
             return m
-        t = _order_key(m)[0]
+        t = time_key(m)
         if not math.isfinite(t):
             return m  # to be rejected as it is
         period = self.design.sensors.battery_current.period_s
@@ -252,7 +252,7 @@ class EstimatedKnowledge:
         if m.sensor_id == "nav_camera":
             est = self.attitude.estimate
             self.orbit.set_attitude(self.attitude.q_i_b, est.P[:3, :3])
-        t = _order_key(m)[0]
+        t = time_key(m)
         if m.valid and np.isfinite(np.sum(m.value)):  # what the filter will not reject outright
             self._predict_orbit_to(t)  # thrust changes in between, each from its own time
         self.orbit.update(m, u=self._u(self._throttle_at(t)))
@@ -364,11 +364,7 @@ def _wheel_index(sensor_id: str) -> int:
 def _order_key(m: Measurement) -> tuple[float, int]:
     """Time of validity (a bad time first, to be rejected), and at one time the gyro first (it
     carries the attitude to that time, where the other updates then act)."""
-    try:
-        t = float(m.t_s)
-    except (TypeError, ValueError):
-        t = -math.inf
-    return (t if math.isfinite(t) else -math.inf, 0 if m.sensor_id == "gyro" else 1)
+    return (time_key(m), 0 if m.sensor_id == "gyro" else 1)
 
 
 def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge):

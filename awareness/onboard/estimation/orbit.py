@@ -303,7 +303,9 @@ def ukf_predict_kernel(x, P, Q, scale, Wm, Wc, h, nsteps, gm_sun, gm_sb, acc):
     """The UKF's whole predict in one compiled call: van der Merwe's sigma points
     ``x, x + U_j, x - U_j`` with ``U`` the columns of the Cholesky factor of ``scale P``
     (``scale = alpha^2 (n + kappa)``: filterpy's MerweScaledSigmaPoints, same order), all
-    propagated by :func:`propagate_kernel`, and the unscented transform
+    propagated by :func:`propagate_kernel` (the Cholesky is written out here, not taken from
+    core._cholesky_lower: numba's on-disk cache of this kernel would not notice a change in a
+    kernel of another file), and the unscented transform
     ``x- = sum Wm_i Y_i``, ``P- = sum Wc_i (Y_i - x-)(Y_i - x-)^T + Q`` (symmetrised).
     Returns ``(code, x-, P-)``: code 0, 1 when ``P`` is not positive definite, 2 when a
     propagated state is not finite."""
@@ -776,7 +778,7 @@ class OrbitEKF(_OrbitFilter):
         for _ in range(self.iterations):
             H = meas.jacobian(xl)
             nu = meas.z - meas.h_rows(xl[None, :])[0] - H @ (x - xl)
-            rec, dx, P_new = self.kalman_update(m, x, P, nu, H, meas.R)
+            rec, dx, P_new = self.kalman_update(m, P, nu, H, meas.R)
             if not rec.accepted:
                 return rec, None, None
             first = first or rec
@@ -875,7 +877,7 @@ class OrbitUKF(_OrbitFilter):
         Pxz = ((sig - x) * kf.Wc[:, None]).T @ (Z - z_mean)
         H = np.linalg.solve(P, Pxz).T  # statistical linearisation: Pxz^T P^-1
         R_eff = meas.R + symmetrize(Pzz - H @ Pxz)  # Pzz - H P H^T >= 0 (weights >= 0)
-        rec, dx, P_new = self.kalman_update(m, x, P, meas.z - z_mean, H, R_eff)
+        rec, dx, P_new = self.kalman_update(m, P, meas.z - z_mean, H, R_eff)
         return rec, (None if dx is None else x + dx), P_new
 
 
