@@ -16,12 +16,15 @@ import numpy as np
 class DeclaredInputs:
     """A fixed set of named inputs with nominal values."""
 
-    __slots__ = ("_nominal", "_owner", "_values")
+    __slots__ = ("_nominal", "_owner", "_values", "version")
 
     def __init__(self, owner: str, **nominal: Any) -> None:
         self._owner = owner
         self._nominal = dict(nominal)
         self._values = dict(nominal)
+        #: Counts the changes (set, reset): a reader that caches what it derives from the
+        #: inputs (sim.sensors.groups) re-derives only when this has moved.
+        self.version = 0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -33,11 +36,13 @@ class DeclaredInputs:
                 f"{self._owner} has no input {name!r}; it declares {sorted(self._nominal)}"
             )
         self._values[name] = value
+        self.version += 1
 
     def reset(self, name: str | None = None) -> None:
         """Back to nominal (one input, or all)."""
         if name is None:
             self._values = dict(self._nominal)
+            self.version += 1
         else:
             self.set(name, self._nominal[name])
 

@@ -111,7 +111,7 @@ def test_gyro_noise_free_is_h_of_x():
 def test_sun_sensors_noise_free_are_h_of_x(u):
     u = np.array(u) / np.linalg.norm(u)
     cfg = SunSensorsConfig()
-    faces = SensorSuite(SensorsConfig(), RunSeeds(1)).components
+    faces = SensorSuite(SensorsConfig(), RunSeeds(1), grouped=False).components
     names = [f"sun_sensor_{f}" for f in ("px", "mx", "py", "my", "pz", "mz")]
     normals = np.array([faces[n].normal_b for n in names])
     got = [quiet(faces[n]).sample(state(u_sun_b=u), 0.0).value[0] for n in names]

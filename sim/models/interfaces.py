@@ -69,16 +69,21 @@ class Measurement:
         tests): skips the checks of ``__post_init__``, which cost ~10 us and run ~10^6 times a
         simulated day."""
         m = object.__new__(cls)
-        for name, v in (
-            ("t_s", t_s),
-            ("sensor_id", sensor_id),
-            ("value", value),
-            ("cov", cov),
-            ("t_avail_s", t_avail_s),
-            ("valid", valid),
-        ):
-            object.__setattr__(m, name, v)
+        _SET_T(m, t_s)  # the slots' own setters: a frozen dataclass's __setattr__ refuses
+        _SET_ID(m, sensor_id)
+        _SET_VALUE(m, value)
+        _SET_COV(m, cov)
+        _SET_AVAIL(m, t_avail_s)
+        _SET_VALID(m, valid)
         return m
+
+
+# Slot setters of Measurement, for ``trusted`` (0.6 us a report instead of 1.6 us through
+# object.__setattr__; ~2.5 million reports a simulated day).
+_SET_T, _SET_ID, _SET_VALUE, _SET_COV, _SET_AVAIL, _SET_VALID = (
+    Measurement.__dict__[n].__set__
+    for n in ("t_s", "sensor_id", "value", "cov", "t_avail_s", "valid")
+)
 
 
 @dataclass(frozen=True, slots=True)

@@ -266,6 +266,8 @@ class SunSensor(Sensor):
     """
 
     kind = "sensor:sun_sensor"
+    #: Sampled in a suite with the other faces (sim.sensors.groups): the cosine on the normal.
+    group_truth = "sun_cosine"
 
     def __init__(
         self,
@@ -310,6 +312,9 @@ class WheelTachometer(Sensor):
     """
 
     kind = "sensor:wheel_tach"
+    #: Sampled in a suite with its neighbours (sim.sensors.groups): ``field[index]`` plus noise.
+    group_truth = "element"
+    field = "wheel_speeds_rad_s"
 
     def __init__(
         self, name: str, index: int, config: WheelTachConfig, rng: np.random.Generator

@@ -41,6 +41,9 @@ class TelemetrySensor(Sensor):
     for a scalar field (bus voltage). kind = ``"sensor:<sensor_type>"``.
     """
 
+    #: Sampled in a suite with its neighbours (sim.sensors.groups): ``field[index]`` plus noise.
+    group_truth = "element"
+
     def __init__(
         self,
         name: str,

@@ -26,6 +26,7 @@ from sim.sensors.attitude_sensors import (
 from sim.sensors.base import Sensor
 from sim.sensors.comms_sensors import DownlinkCn0
 from sim.sensors.config import SensorsConfig
+from sim.sensors.groups import ScalarGroup, groupable
 from sim.sensors.nav_sensors import NavCamera, Radiometric
 from sim.sensors.power_sensors import TelemetrySensor
 
@@ -96,9 +97,12 @@ class _TickView:
 class SensorSuite:
     """All sensors of a run.
 
-    ``SensorSuite(config, seeds, attitude_dt_s=0.1, t0_s=None)``; ``.components`` maps name ->
-    sensor (the World merges it into ``world.components``); ``.sample(state, t_s)`` returns the
-    Measurements due at ``t_s``, in the suite's fixed order (:func:`sensor_names`).
+    ``SensorSuite(config, seeds, attitude_dt_s=0.1, t0_s=None, grouped=True)``;
+    ``.components`` maps name -> sensor (the World merges it into ``world.components``);
+    ``.sample(state, t_s)`` returns the Measurements due at ``t_s``, in the suite's fixed order
+    (:func:`sensor_names`). ``grouped``: consecutive scalar sensors of one period are sampled
+    together (sim.sensors.groups.ScalarGroup: the same Measurements, bit for bit, for a
+    fraction of the cost); False samples each on its own (the reference the tests pin it to).
     """
 
     def __init__(
@@ -107,6 +111,7 @@ class SensorSuite:
         seeds: RunSeeds,
         attitude_dt_s: float = 0.1,
         t0_s: float | None = None,
+        grouped: bool = True,
     ) -> None:
         config = SensorsConfig() if config is None else config
         if not isinstance(config, SensorsConfig):
@@ -132,19 +137,25 @@ class SensorSuite:
                 )
             self.components[name] = sensor
             self._every.append((k, sensor))
+        if grouped:
+            self._every = _grouped(self._every)
         self._last_tick: int | None = None
         if t0_s is not None:
             self._set_t0(float(t0_s))
 
     @property
-    def schedule(self) -> list[tuple[int, Sensor]]:
-        """``(period in attitude ticks, sensor)`` of every sensor, in sampling order."""
+    def schedule(self) -> list[tuple[int, Sensor | ScalarGroup]]:
+        """``(period in attitude ticks, sensor or group of sensors)``, in sampling order (a
+        group's ``sample`` gives a list of Measurements, a sensor's one or None)."""
         return list(self._every)
 
     def _set_t0(self, t0_s: float) -> None:
         self.t0_s = t0_s
         for sensor in self.components.values():
             sensor.t0_s = t0_s  # drift_start_s is counted from the start of the run
+        for _, x in self._every:
+            if isinstance(x, ScalarGroup):
+                x.set_t0(t0_s)
 
     def tick_of(self, t_s: float) -> int:
         """The integer tick of ``t_s`` (sets ``t0_s`` on first use)."""
@@ -190,11 +201,15 @@ class SensorSuite:
                 ]
             per_sensor.append(dict(zip(due, ms, strict=True)))
         self._last_tick = ticks[-1]
-        out = []
+        out: list[Measurement] = []
         for j in range(len(times)):
             for got in per_sensor:
                 m = got.get(j)
-                if m is not None:
+                if m is None:
+                    continue
+                if type(m) is list:  # a group's
+                    out += m
+                else:
                     out.append(m)
         return out
 
@@ -210,10 +225,41 @@ class SensorSuite:
                 return []
             raise ValueError(f"t_s={t_s!r} is earlier than the last sampled tick")
         self._last_tick = n
-        out = []
+        out: list[Measurement] = []
         for k, sensor in self._every if only is None else only:
             if n % k == 0:
                 m = sensor.sample(state, t_s)
-                if m is not None:
+                if m is None:
+                    continue
+                if type(m) is list:  # a group's
+                    out += m
+                else:
                     out.append(m)
         return out
+
+
+def _grouped(every: list[tuple[int, Sensor]]) -> list[tuple[int, Sensor | ScalarGroup]]:
+    """``every`` with each run of consecutive groupable sensors of one period and kind (two or
+    more) replaced by their ScalarGroup: the order of the Measurements is unchanged."""
+    out: list[tuple[int, Sensor | ScalarGroup]] = []
+    run: list[Sensor] = []
+    k_run = None
+
+    def close() -> None:
+        if len(run) > 1:
+            out.append((k_run, ScalarGroup(list(run))))
+        else:
+            out.extend((k_run, s) for s in run)
+        run.clear()
+
+    for k, sensor in every:
+        kind = groupable(sensor)
+        if run and (kind is None or k != k_run or kind != groupable(run[0])):
+            close()
+        if kind is None:
+            out.append((k, sensor))
+        else:
+            run.append(sensor)
+            k_run = k
+    close()
+    return out

@@ -1,0 +1,196 @@
+"""Scalar sensors of one period sampled together: one vectorised pass instead of one Python
+call per channel.
+
+A default suite has some 28 scalar channels at 1 Hz (power telemetry, wheel tachometers, sun
+sensors, the mass-memory fill); sampled one by one they cost ~8 us each, about 20 s of a
+simulated day. A :class:`ScalarGroup` samples a run of such sensors (consecutive in the suite's
+order, same period) at once and gives the very same Measurements, bit for bit, as each member's
+:meth:`Sensor.sample <sim.sensors.base.Sensor.sample>` would, in member order:
+
+* the same draws: each member keeps its own generator and its blocks of ``_BLOCK`` rows, drawn
+  at the same due samples (so adding a sensor still leaves the others' noise unchanged);
+* the same pipeline (sim.sensors.base, "applied in ONE place"), written over the members as
+  numpy arrays with the same elementwise operations in the same order;
+* the fault inputs read from each member's own ``inputs``; the arrays derived from them are
+  rebuilt only when one of them has changed (``DeclaredInputs.version``).
+
+What a member measures is declared by its class (``group_truth``): a TruthState element with
+white noise (telemetry, tachometers), or the cosine of the Sun direction on a face normal (sun
+sensors). A grouped member is sampled only through its group: its own ``sample`` raises.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sim.models.interfaces import Measurement
+from sim.sensors.base import _BLOCK, Sensor, _scalar
+
+__all__ = ["ScalarGroup", "groupable"]
+
+
+def groupable(sensor: Sensor) -> str | None:
+    """The kind of group ``sensor`` can join ("element" or "sun_cosine"), None for none."""
+    return getattr(sensor, "group_truth", None) if sensor.size == 1 else None
+
+
+class _Grouped:
+    """Stands in for a grouped member's draws: its samples are its group's."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def next(self):
+        raise RuntimeError(f"{self.name} is sampled through its sensor group (sim.sensors.groups)")
+
+    take = next
+
+
+class ScalarGroup:
+    """Members: scalar sensors of one ``group_truth`` kind and one period, in sampling order."""
+
+    def __init__(self, members: list[Sensor]) -> None:
+        kinds = {groupable(s) for s in members}
+        periods = {s.period_s for s in members}
+        if len(kinds) != 1 or None in kinds or len(periods) != 1:
+            raise ValueError("ScalarGroup: members must be scalar sensors of one kind and period")
+        self.members = list(members)
+        self.kind = kinds.pop()
+        self.name = "+".join(s.name for s in members)
+        self.period_s = periods.pop()
+        self.attitude_only = all(s.attitude_only for s in members)
+        m = len(members)
+        self._names = [s.name for s in members]
+        self._covs = [s._cov for s in members]
+        self._latency = [s.latency_s for s in members]
+        self._sigma = np.array([s._sigma for s in members])
+        self._lsb = np.array([s._lsb for s in members])
+        self._quantised = self._lsb > 0.0
+        self._lo = np.array([-math.inf if s._lo is None else s._lo for s in members], float)
+        self._hi = np.array([math.inf if s._hi is None else s._hi for s in members], float)
+        self._t0 = members[0].t0_s
+        if self.kind == "element":
+            self._fields = [(s.field, s.index) for s in members]
+        else:  # sun_cosine
+            normals = np.array([s._normal for s in members])
+            self._nx, self._ny, self._nz = normals[:, 0], normals[:, 1], normals[:, 2]
+            self._cos_fov = np.array([s._cos_fov for s in members]) - 1e-12
+        # The members' draws: their own generators, the same blocks; rows taken here.
+        self._rngs = [s._draws._rng for s in members]
+        self._norm = np.empty((_BLOCK, m))
+        self._unif = np.empty((_BLOCK, m, 3))
+        self._i = _BLOCK
+        for s in members:
+            if (s._draws._n_norm, s._draws._n_unif) != (1, 3):
+                raise ValueError(f"ScalarGroup: {s.name} does not draw as a scalar sensor")
+            if s._draws._i != _BLOCK:
+                raise ValueError(f"ScalarGroup: {s.name} has been sampled already")
+            s._draws = _Grouped(s.name)
+        self._inputs = [s.inputs for s in members]
+        self._versions: tuple[int, ...] | None = None
+        self._last = np.zeros(m)  # held value of each member (stuck)
+        self._has_last = np.zeros(m, dtype=bool)
+        self.n_samples = 0
+
+    # --- inputs ------------------------------------------------------------------------------
+
+    def _derive(self) -> None:
+        """The fault inputs of every member as arrays (after any changed)."""
+        vals = [i._values for i in self._inputs]
+        col = lambda key: np.array([_scalar(v[key]) for v in vals])  # noqa: E731
+        self._ns = col("noise_scale")
+        self._noise_sigma = self._ns * self._sigma
+        self._sf = col("scale_factor")
+        self._bias = col("bias")
+        self._drift = col("drift_rate")
+        self._drift_t0 = col("drift_start_s")
+        self._spike_p = col("spike_prob")
+        self._spike_mag = col("spike_magnitude")
+        self._stuck = np.array([bool(v["stuck"]) for v in vals])
+        self._dropout = col("dropout_prob")
+        self._any_stuck = bool(self._stuck.any())
+        self._any_drop = bool((self._dropout > 0.0).any())
+        self._versions = tuple(i.version for i in self._inputs)
+
+    # --- the sample --------------------------------------------------------------------------
+
+    def _row(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._i == _BLOCK:  # each member's next block, as base._Draws draws it
+            for j, rng in enumerate(self._rngs):
+                self._norm[:, j] = rng.standard_normal((_BLOCK, 1))[:, 0]
+                self._unif[:, j, :] = rng.random((_BLOCK, 3))
+            self._i = 0
+        i = self._i
+        self._i = i + 1
+        return self._norm[i], self._unif[i]
+
+    def _truth(self, state: Any, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.kind == "element":
+            x = np.array(
+                [
+                    float(getattr(state, f) if k is None else getattr(state, f)[k])
+                    for f, k in self._fields
+                ]
+            )
+            return x, self._noise_sigma * normals
+        ux, uy, uz = np.asarray(state.u_sun_b, dtype=float).tolist()
+        c = self._nx * ux + self._ny * uy + self._nz * uz  # as SunSensor: x, y, z in order
+        lit = c >= self._cos_fov
+        if not state.irradiance_w_m2 > 0.0:
+            lit[:] = False
+        return np.where(lit, c, 0.0), np.where(lit, self._noise_sigma * normals, 0.0)
+
+    def sample(self, state: Any, t_s: float) -> list[Measurement]:
+        """Every member's sample at ``t_s`` (those reported: dropouts left out), in order."""
+        normals, unif = self._row()
+        self.n_samples += 1
+        versions = tuple(i.version for i in self._inputs)
+        if versions != self._versions:
+            self._derive()
+        x, noise = self._truth(state, normals)
+        # The pipeline of Sensor._finish_scalar, over the members.
+        x = x * self._sf + self._bias
+        te = t_s - self._t0
+        x = np.where(te >= self._drift_t0, x + self._drift * (te - self._drift_t0), x)
+        x = x + noise
+        spike = unif[:, 1] < self._spike_p
+        if spike.any():
+            x = np.where(
+                spike, x + np.where(unif[:, 2] >= 0.5, self._spike_mag, -self._spike_mag), x
+            )
+        q = self._quantised
+        if q.any():
+            x[q] = np.round(x[q] / self._lsb[q]) * self._lsb[q]
+        x = np.minimum(np.maximum(x, self._lo), self._hi)
+        if self._any_stuck:
+            first = self._stuck & ~self._has_last
+            self._last[first] = x[first]
+            self._has_last |= first
+            x = np.where(self._stuck, self._last, x)
+        self._last[~self._stuck] = x[~self._stuck]
+        self._has_last[~self._stuck] = True
+        x.setflags(write=False)  # the reports below are views of it
+        make, names, covs, lat = Measurement.trusted, self._names, self._covs, self._latency
+        if self._any_drop:
+            keep = unif[:, 0] >= self._dropout
+            return [
+                make(t_s, names[j], x[j : j + 1], covs[j], t_s + lat[j], True)
+                for j in range(len(names))
+                if keep[j]
+            ]
+        return [
+            make(t_s, names[j], x[j : j + 1], covs[j], t_s + lat[j], True)
+            for j in range(len(names))
+        ]
+
+    def set_t0(self, t0_s: float) -> None:
+        """Start of the run (drift_start_s counts from it), as SensorSuite sets it on sensors."""
+        self._t0 = t0_s
+
+    def __repr__(self) -> str:
+        return f"ScalarGroup({self._names!r}, period_s={self.period_s})"

@@ -1,0 +1,92 @@
+"""Scalar sensors sampled in groups (sim.sensors.groups) give the very Measurements, bit for
+bit, that each sensor sampled on its own gives: same draws, same pipeline, same order, with and
+without fault inputs; and a grouped sensor cannot be sampled behind its group's back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from awareness.harness.runner import build
+from sim.scenario import default_scenario, sensors_config
+from sim.seeding import RunSeeds
+from sim.sensors import SensorSuite
+from sim.sensors.groups import ScalarGroup
+
+
+def _suites(seed: int = 11):
+    run = build(default_scenario(), knowledge=None, seed=seed)
+    cfg = sensors_config(run.scenario)
+    dt = run.scenario.steps.attitude_s
+    grouped = SensorSuite(cfg, RunSeeds(seed), dt, t0_s=run.world.t0_s)
+    single = SensorSuite(cfg, RunSeeds(seed), dt, t0_s=run.world.t0_s, grouped=False)
+    return run.world, grouped, single
+
+
+def _same(a, b) -> None:
+    assert [m.sensor_id for m in a] == [m.sensor_id for m in b]
+    for x, y in zip(a, b, strict=True):
+        assert x.t_s == y.t_s and x.t_avail_s == y.t_avail_s and x.valid == y.valid, x.sensor_id
+        assert x.value.tobytes() == y.value.tobytes(), (x.sensor_id, x.value, y.value)
+        np.testing.assert_array_equal(x.cov, y.cov)
+
+
+def _faults(suite: SensorSuite) -> None:
+    """Every generic input away from nominal on some grouped members."""
+    c = suite.components
+    c["bus_voltage"].inputs.set("bias", 0.3)
+    c["array_current_wing_1"].inputs.set("scale_factor", 1.07)
+    c["battery_voltage_1"].inputs.set("drift_rate", 1e-3)
+    c["battery_voltage_1"].inputs.set("drift_start_s", 30.0)
+    c["wheel_tach_2"].inputs.set("noise_scale", 4.0)
+    c["wheel_tach_3"].inputs.set("spike_prob", 0.3)
+    c["wheel_tach_3"].inputs.set("spike_magnitude", 5.0)
+    c["battery_current_2"].inputs.set("stuck", True)
+    c["sun_sensor_mz"].inputs.set("dropout_prob", 0.5)
+    c["sun_sensor_py"].inputs.set("bias", np.array([0.02]))  # a one-element array, as faults may
+    c["data_stored"].inputs.set("dropout_prob", 1.0)
+
+
+def test_the_default_suite_groups_its_one_hertz_scalar_channels():
+    _, grouped, single = _suites()
+    groups = [x for _, x in grouped.schedule if isinstance(x, ScalarGroup)]
+    names = [s.name for g in groups for s in g.members]
+    assert len(groups) == 2  # the six sun sensors; power telemetry and tachometers
+    assert "sun_sensor_px" in names and "bus_voltage" in names and "wheel_tach_4" in names
+    assert len(names) == 6 + 10 + 1 + 6 + 4
+    assert "gyro" not in names and "data_stored" not in names  # (the fill: every 10 s)
+    assert not any(isinstance(x, ScalarGroup) for _, x in single.schedule)
+
+
+@pytest.mark.parametrize("faulty", [False, True])
+def test_grouped_samples_are_the_single_samples_bit_for_bit(faulty):
+    world, grouped, single = _suites()
+    n = 0
+    for k in range(3000):  # 300 s of ticks: more than one block of 256 draws per channel
+        world.step()
+        if k == 400 and faulty:
+            _faults(grouped)
+            _faults(single)
+        if k == 2000 and faulty:  # and back to nominal
+            for suite in (grouped, single):
+                suite.components["battery_current_2"].inputs.reset()
+                suite.components["wheel_tach_3"].inputs.reset("spike_prob")
+        a = grouped.sample(world.state, world.t_s)
+        b = single.sample(world.state, world.t_s)
+        _same(a, b)
+        n += len(a)
+    assert n > 300 * 28
+
+
+def test_a_grouped_sensor_is_sampled_only_through_its_group():
+    world, grouped, _ = _suites()
+    with pytest.raises(RuntimeError, match="bus_voltage is sampled through its sensor group"):
+        grouped.components["bus_voltage"].sample(world.state, world.t_s)
+
+
+def test_reports_of_a_group_are_read_only_views():
+    world, grouped, _ = _suites()
+    ms = grouped.sample(world.state, world.t_s)
+    bus = next(m for m in ms if m.sensor_id == "bus_voltage")
+    with pytest.raises(ValueError):
+        bus.value[0] = 0.0
