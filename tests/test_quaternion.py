@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -147,3 +148,22 @@ def test_multiply_rows_is_multiply_row_by_row_bit_for_bit():
     rows = Q.multiply_rows(p, q)
     for j in range(len(p)):
         assert rows[j].tobytes() == Q.multiply(p[j], q).tobytes()
+
+
+def test_perturb_rows_kernel_is_the_scalar_composition_row_by_row():
+    rng = np.random.default_rng(5)
+    q = rng.standard_normal((64, 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    phi = rng.standard_normal((64, 3)) * np.repeat([1e-4, 1e-9, 1.0, 3.0], 16)[:, None]
+    phi[0] = 0.0  # the series branch at exactly zero
+    q[1] = [1.0, 0.0, 0.0, 0.0]  # a half-turn with phi 0: the properisation's tie rule
+    phi[1] = 0.0
+    out = np.empty((64, 4))
+    Q.perturb_rows_kernel(q, phi, out)
+    want = np.array(
+        [Q.normalize(Q.multiply(a, Q.from_rotvec(p))) for a, p in zip(q, phi, strict=True)]
+    )
+    np.testing.assert_allclose(out, want, rtol=0, atol=2e-16)
+    assert np.all(out[:, 3] >= 0.0)
+    with pytest.raises(ValueError, match="zero or non-finite"):
+        Q.perturb_rows_kernel(np.full((1, 4), np.nan), np.zeros((1, 3)), out[:1])

@@ -197,6 +197,39 @@ def from_rotvec(phi: np.ndarray) -> np.ndarray:
     return np.array([s * x, s * y, s * z, math.cos(0.5 * angle)])
 
 
+@numba.njit(cache=True)
+def perturb_rows_kernel(q_rows: np.ndarray, phi_rows: np.ndarray, out: np.ndarray) -> None:
+    """``out[j] = normalize(multiply(q_rows[j], from_rotvec(phi_rows[j])))`` for each row
+    (k, 4) and (k, 3): a small rotation ``phi`` [rad] applied on the right of each attitude, in
+    one compiled pass (the star tracker's reports, ten a second). The same formulas as the
+    scalar functions above; a zero or non-finite result raises, as :func:`normalize` does."""
+    for j in range(q_rows.shape[0]):
+        x, y, z = phi_rows[j, 0], phi_rows[j, 1], phi_rows[j, 2]
+        angle = math.sqrt(x * x + y * y + z * z)
+        if angle < 1e-8:
+            qx, qy, qz, qw = 0.5 * x, 0.5 * y, 0.5 * z, 1.0 - angle * angle / 8.0
+            n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+            qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
+        else:
+            sh = math.sin(0.5 * angle) / angle
+            qx, qy, qz, qw = sh * x, sh * y, sh * z, math.cos(0.5 * angle)
+        px, py, pz, pw = q_rows[j, 0], q_rows[j, 1], q_rows[j, 2], q_rows[j, 3]
+        rx = pw * qx + qw * px + py * qz - pz * qy
+        ry = pw * qy + qw * py + pz * qx - px * qz
+        rz = pw * qz + qw * pz + px * qy - py * qx
+        rw = pw * qw - px * qx - py * qy - pz * qz
+        n = math.sqrt(rx * rx + ry * ry + rz * rz + rw * rw)
+        if not (n >= 1e-12 and n < math.inf):
+            raise ValueError("perturb_rows_kernel: a quaternion of zero or non-finite norm")
+        if rw < 0.0:
+            n = -n
+        elif rw == 0.0:  # a half-turn: the first non-zero vector component positive (normalize)
+            first = rx if rx != 0.0 else (ry if ry != 0.0 else rz)
+            if first < 0.0:
+                n = -n
+        out[j, 0], out[j, 1], out[j, 2], out[j, 3] = rx / n, ry / n, rz / n, rw / n
+
+
 def to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector (axis times angle in [0, pi]) of a quaternion (logarithmic map)."""
     q = normalize(q)

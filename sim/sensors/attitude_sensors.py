@@ -83,7 +83,9 @@ class StarTracker(Sensor):
         return np.zeros(3), (ns * self._sigma) * normals, valid
 
     def _output(self, x: np.ndarray) -> np.ndarray:
-        return qnormalize(qmul(self._q_true, qexp(x)))
+        out = np.empty((1, 4))  # the kernel of sample_rows, so that both give the same bits
+        Q.perturb_rows_kernel(self._q_true.reshape(1, 4), x.reshape(1, 3), out)
+        return out[0]
 
     def sample_rows(
         self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
@@ -112,7 +114,9 @@ class StarTracker(Sensor):
         valid = not (blinded or v["loss_of_track"])
         noise = (ns * self._sigma) * normals
         x = self._finish_rows(np.zeros((k, 3)), noise, unif, np.array(times), v)
-        outs = [qnormalize(qmul(q_true[j], qexp(x[j]))) for j in range(k)]
+        outs = np.empty((k, 4))
+        Q.perturb_rows_kernel(q_true, x, outs)
+        outs.setflags(write=False)  # the reports below are views of it
         self._q_true = q_true[-1]
         self._last_value = outs[-1]
         keep = unif[:, 0] >= v["dropout_prob"]
