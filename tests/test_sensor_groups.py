@@ -90,3 +90,44 @@ def test_reports_of_a_group_are_read_only_views():
     bus = next(m for m in ms if m.sensor_id == "bus_voltage")
     with pytest.raises(ValueError):
         bus.value[0] = 0.0
+
+
+def _block(t_avail):
+    from sim.models.interfaces import MeasurementBlock
+
+    n = len(t_avail)
+    values = np.arange(float(n))[:, None]
+    values.setflags(write=False)
+    return MeasurementBlock(
+        np.zeros(n),
+        tuple(f"s{j}" for j in range(n)),
+        values,
+        (np.eye(1),) * n,
+        np.array(t_avail, dtype=float),
+        np.ones(n, dtype=bool),
+    )
+
+
+def test_a_block_reads_as_its_measurements_and_reports_flatten_blocks():
+    from sim.models.interfaces import Measurement, Reports
+
+    b = _block([0.0, 1.0, 2.0])
+    ms = list(b)
+    assert [m.sensor_id for m in ms] == ["s0", "s1", "s2"] and len(b) == 3
+    assert isinstance(b[1], Measurement) and b[1].value.tolist() == [1.0]
+    assert b[1].t_avail_s == 1.0 and b[1:][0].sensor_id == "s1"
+    single = Measurement(5.0, "x", np.array([7.0]), np.eye(1))
+    r = Reports([b, single, _block([])])
+    assert len(r) == 4 and [m.sensor_id for m in r] == ["s0", "s1", "s2", "x"]
+    assert r[3] is single
+
+
+def test_reports_become_available_at_their_time_and_a_straddling_block_splits():
+    from awareness.harness.runner import _available
+    from sim.models.interfaces import Reports
+
+    late = _block([5.0, 6.0])
+    straddling = _block([1.0, 3.0, 2.0])
+    ready, later = _available([_block([0.0, 1.0]), late, straddling, _block([])], 2.0)
+    assert len(Reports(ready)) == 4  # the first block whole, two of the straddling one
+    assert later[0] is late and [m.t_avail_s for m in later[1:]] == [3.0]

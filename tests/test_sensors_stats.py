@@ -157,7 +157,7 @@ def test_sun_sensor_noise():
     ],
 )
 def test_power_telemetry_noise(name, field, value):
-    sensor = SensorSuite(SensorsConfig(), RunSeeds(5)).components[name]
+    sensor = SensorSuite(SensorsConfig(), RunSeeds(5), grouped=False).components[name]
     s = state(**{field: value})
     truth = float(value) if np.ndim(value) == 0 else float(value[sensor.index])
     ms = samples(sensor, s)

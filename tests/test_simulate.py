@@ -239,7 +239,7 @@ def test_sampling_the_fast_sensors_from_the_attitude_history_changes_nothing(mon
 
 def test_the_gyros_vectorised_block_equals_sample_by_sample(monkeypatch):
     """The gyro's samples between control steps are drawn in one vectorised pass
-    (Gyro.sample_rows); with every kind of gyro fault in turn, between control steps, the
+    (Gyro._rows); with every kind of gyro fault in turn, between control steps, the
     record and the measurements equal those of the sample-by-sample path bit for bit."""
     from sim.sensors.attitude_sensors import Gyro, StarTracker
 
@@ -266,7 +266,7 @@ def test_the_gyros_vectorised_block_equals_sample_by_sample(monkeypatch):
     blocks = _run(seed=9, faults=faults, scenario=_every_sample())
     t, _ = blocks.measurements.of("gyro")
     assert 300 < len(t) < 600  # every sample kept (less the dropouts)
-    monkeypatch.setattr(Gyro, "sample_rows", None)  # sample by sample from the history
+    monkeypatch.setattr(Gyro, "_rows", None)  # sample by sample from the history
     by_sample = _run(seed=9, faults=faults, scenario=_every_sample())
     assert blocks == by_sample
     monkeypatch.setattr(StarTracker, "attitude_only", False)
@@ -275,7 +275,7 @@ def test_the_gyros_vectorised_block_equals_sample_by_sample(monkeypatch):
 
 
 def test_the_star_trackers_vectorised_block_equals_sample_by_sample(monkeypatch):
-    """As for the gyro: StarTracker.sample_rows against the sample-by-sample path, every
+    """As for the gyro: StarTracker._rows against the sample-by-sample path, every
     sample compared, with each kind of star-tracker fault in turn between control steps."""
     from sim.sensors.attitude_sensors import StarTracker
 
@@ -308,7 +308,7 @@ def test_the_star_trackers_vectorised_block_equals_sample_by_sample(monkeypatch)
     blocks = _run(seed=11, faults=faults, scenario=_every_sample())
     t, _ = blocks.measurements.of("star_tracker_1")
     assert 500 < len(t) < 600
-    monkeypatch.setattr(StarTracker, "sample_rows", None)
+    monkeypatch.setattr(StarTracker, "_rows", None)
     assert _run(seed=11, faults=faults, scenario=_every_sample()) == blocks
 
 

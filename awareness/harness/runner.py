@@ -30,6 +30,7 @@ from awareness.harness.recorder import Recorder
 from faults import FaultInjector, FaultSpec, FaultSpecError, faults_from_tables
 from sim.models.constants import GM_SUN_M3_S2
 from sim.models.design import dispersed_ephemeris
+from sim.models.interfaces import MeasurementBlock, Reports
 from sim.scenario import Scenario, ScenarioError, design_of, sensors_config
 from sim.seeding import RunSeeds
 from sim.sensors import SensorSuite
@@ -145,8 +146,10 @@ class Run:
                     n = min(n, max(1, j - 1))
                 hist = self._history if n > 1 else None
                 world.advance(n, hist)
+                # Reports as MeasurementBlocks where a sensor gives many at once (no Python
+                # object per report unless someone reads it: sim.models.interfaces).
                 samples = (
-                    suite.sample_history(
+                    suite.history_items(
                         world.state,
                         hist.q_i_b,
                         hist.omega_b,
@@ -157,28 +160,39 @@ class Run:
                     if n > 1
                     else []
                 )
-                samples += suite.sample(world.state, world.t_s)
+                samples += suite.sample_items(world.state, world.t_s)
                 now += n
-            if samples:
-                for m in samples:
-                    sid = m.sensor_id
+            for x in samples:
+                if type(x) is MeasurementBlock:
+                    for sid in x.sensor_ids:
+                        counts[sid] = counts.get(sid, 0) + 1
+                    if meas is not None:
+                        self._keep(x, meas, keep_dt)
+                else:
+                    sid = x.sensor_id
                     counts[sid] = counts.get(sid, 0) + 1
-                    if onboard is not None:
-                        self.pending.append(m)
-                    if meas is not None and m.t_s - last_kept.get(sid, -math.inf) >= keep_dt:
-                        meas.append(m)
-                        last_kept[sid] = m.t_s
-            if onboard is not None and now % k_ctl == 0:
-                t = world.t_s
-                ready = [m for m in self.pending if m.t_avail_s <= t]
-                if ready:
-                    self.pending = [m for m in self.pending if m.t_avail_s > t]
-                for c in onboard.step(t, ready):
-                    world.apply(c)
+                    if meas is not None and x.t_s - last_kept.get(sid, -math.inf) >= keep_dt:
+                        meas.append(x)
+                        last_kept[sid] = x.t_s
+            if onboard is not None:
+                self.pending += samples
+                if now % k_ctl == 0:
+                    t = world.t_s
+                    ready, self.pending = _available(self.pending, t)
+                    for c in onboard.step(t, Reports(ready)):
+                        world.apply(c)
             if now % k_rec == 0:
                 self.recorder.append(world, onboard)
                 if bar is not None:
                     bar.update(k_rec)
+
+    def _keep(self, block: MeasurementBlock, meas: MeasurementRecorder, keep_dt: float) -> None:
+        """The rows of ``block`` the measurement record keeps (one a ``steps.record_s``)."""
+        last_kept = self._last_kept
+        for j, (sid, t) in enumerate(zip(block.sensor_ids, block.t_s.tolist(), strict=True)):
+            if t - last_kept.get(sid, -math.inf) >= keep_dt:
+                meas.append(block[j])
+                last_kept[sid] = t
 
     def fork(self, faults: Sequence[FaultSpec] = ()) -> Run:
         """A copy of the run as it stands, to go on independently (copy.deepcopy of every
@@ -233,6 +247,29 @@ class Run:
             reason=reason,
             wall_s=wall_s,
         )
+
+
+def _available(pending: list, t_s: float) -> tuple[list, list]:
+    """The reports of ``pending`` (Measurements and MeasurementBlocks) available at ``t_s``,
+    and the rest (a block straddling ``t_s`` is split)."""
+    ready, later = [], []
+    for x in pending:
+        if type(x) is MeasurementBlock:
+            avail = x.t_avail_s
+            if avail.size == 0:
+                continue
+            if avail.max() <= t_s:
+                ready.append(x)
+            elif avail.min() > t_s:
+                later.append(x)
+            else:
+                for m in x:
+                    (ready if m.t_avail_s <= t_s else later).append(m)
+        elif x.t_avail_s <= t_s:
+            ready.append(x)
+        else:
+            later.append(x)
+    return ready, later
 
 
 def _seeds(scenario: Scenario, seed: int | np.random.SeedSequence | None) -> RunSeeds:

@@ -7,6 +7,7 @@ sim.models and nothing else of sim.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -84,6 +85,82 @@ _SET_T, _SET_ID, _SET_VALUE, _SET_COV, _SET_AVAIL, _SET_VALID = (
     Measurement.__dict__[n].__set__
     for n in ("t_s", "sensor_id", "value", "cov", "t_avail_s", "valid")
 )
+
+
+class MeasurementBlock(Sequence):
+    """Reports taken together (a sensor group at one time, a fast sensor over a stretch of
+    ticks), held as columns: a Sequence of :class:`Measurement` made one by one only when read.
+
+    Most reports of a run are never read one by one (on perfect knowledge nothing reads them;
+    the record keeps one in ``steps.record_s``), and a Python object per report costs more than
+    the sensor's arithmetic: ~50 reports a simulated second. Row ``i`` is
+    ``Measurement(t_s[i], sensor_ids[i], values[i, :sizes...], covs[i], t_avail_s[i], valid[i])``;
+    ``values`` is read-only (each Measurement's value is a view of its row).
+    """
+
+    __slots__ = ("covs", "sensor_ids", "t_avail_s", "t_s", "valid", "values")
+
+    def __init__(
+        self,
+        t_s: np.ndarray,
+        sensor_ids: Sequence[str],
+        values: np.ndarray,
+        covs: Sequence[np.ndarray],
+        t_avail_s: np.ndarray,
+        valid: np.ndarray,
+    ) -> None:
+        self.t_s = t_s
+        self.sensor_ids = sensor_ids
+        self.values = values
+        self.covs = covs
+        self.t_avail_s = t_avail_s
+        self.valid = valid
+
+    def __len__(self) -> int:
+        return len(self.sensor_ids)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        return Measurement.trusted(
+            float(self.t_s[i]),
+            self.sensor_ids[i],
+            self.values[i],
+            self.covs[i],
+            float(self.t_avail_s[i]),
+            bool(self.valid[i]),
+        )
+
+    def __iter__(self) -> Iterator[Measurement]:
+        return (self[i] for i in range(len(self)))
+
+    def __repr__(self) -> str:
+        return f"MeasurementBlock({len(self)} reports of {sorted(set(self.sensor_ids))})"
+
+
+class Reports(Sequence):
+    """The reports handed to the onboard software at one step: Measurements and
+    MeasurementBlocks side by side, read as one flat Sequence of Measurements (``len`` counts
+    reports; a block's Measurements are made as they are read)."""
+
+    __slots__ = ("_items", "_n")
+
+    def __init__(self, items: Sequence) -> None:
+        self._items = items
+        self._n = sum(len(x) if type(x) is MeasurementBlock else 1 for x in items)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self) -> Iterator[Measurement]:
+        for x in self._items:
+            if type(x) is MeasurementBlock:
+                yield from x
+            else:
+                yield x
+
+    def __getitem__(self, i):
+        return list(self)[i]
 
 
 @dataclass(frozen=True, slots=True)

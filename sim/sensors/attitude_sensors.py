@@ -15,7 +15,6 @@ import numpy as np
 
 from sim.models import quaternion as Q
 from sim.models.design import SUN_SENSOR_NORMALS_B
-from sim.models.interfaces import Measurement
 from sim.sensors.base import Sensor, qexp, qmul, qnormalize, qrotate_matrix
 from sim.sensors.config import GyroConfig, StarTrackerConfig, SunSensorsConfig, WheelTachConfig
 
@@ -87,16 +86,18 @@ class StarTracker(Sensor):
         Q.perturb_rows_kernel(self._q_true.reshape(1, 4), x.reshape(1, 3), out)
         return out[0]
 
-    def sample_rows(
-        self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
-    ) -> list[Measurement | None]:
+    def _row_view(self, q_i_b: np.ndarray, omega_b: np.ndarray, state: Any) -> Any:
+        return _Attitude(q_i_b, state)
+
+    def _rows(self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any):
         """:meth:`sample` at ``times`` with the attitudes ``q_rows`` (k, 4), scalar-last
-        ``q_i_b`` (sim.models.quaternion), and the rest of ``state`` (the Sun direction) as now, the pipeline vectorised over the rows and the
-        output quaternion row by row: the same bits as sample by sample. A stuck input falls
-        back to sample by sample."""
+        ``q_i_b`` (sim.models.quaternion), and the rest of ``state`` (the Sun direction) as
+        now: the pipeline vectorised over the rows and the output quaternions in one compiled
+        pass, the same bits as sample by sample (Sensor.sample_rows). None with a stuck input
+        (then sample by sample)."""
         v = self.inputs._values
         if v["stuck"]:
-            return [self.sample(_Attitude(q, state), t) for q, t in zip(q_rows, times, strict=True)]
+            return None
         k = len(times)
         normals, unif = self._draws.take(k)
         self.n_samples += k
@@ -116,15 +117,10 @@ class StarTracker(Sensor):
         x = self._finish_rows(np.zeros((k, 3)), noise, unif, np.array(times), v)
         outs = np.empty((k, 4))
         Q.perturb_rows_kernel(q_true, x, outs)
-        outs.setflags(write=False)  # the reports below are views of it
+        outs.setflags(write=False)  # the reports are views of it
         self._q_true = q_true[-1]
         self._last_value = outs[-1]
-        keep = unif[:, 0] >= v["dropout_prob"]
-        cov, lat = self._cov, self.latency_s
-        return [
-            Measurement.trusted(t, self.name, outs[j], cov, t + lat, valid) if keep[j] else None
-            for j, t in enumerate(times)
-        ]
+        return outs, valid, unif[:, 0] >= v["dropout_prob"]
 
     @property
     def boresight_b(self) -> np.ndarray:
@@ -200,18 +196,19 @@ class Gyro(Sensor):
         noise = 0.5 * (b_new + b_old) + (ns * self._sig_white) * normals[:3]
         return w, noise, True
 
-    def sample_rows(
-        self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
-    ) -> list[Measurement | None]:
+    def _row_view(self, q_i_b: np.ndarray, omega_b: np.ndarray, state: Any) -> Any:
+        return _Rates(omega_b)
+
+    def _rows(self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any):
         """:meth:`sample` at ``times`` (consecutive due samples) with the body rates
         ``omega_rows`` (k, 3) [rad/s, body axes] (``q_rows`` and ``state`` unused), in one
-        vectorised pass: the same draws, the same bias walk
-        (a running sum, as the sample-by-sample adds) and the same pipeline, so the same bits.
-        Falls back to sample-by-sample for a stuck or failed-axis input."""
+        vectorised pass: the same draws, the same bias walk (a running sum, as the
+        sample-by-sample adds) and the same pipeline, so the same bits (Sensor.sample_rows).
+        None with a stuck or failed-axis input (then sample by sample)."""
         v = self.inputs._values
         k = len(times)
         if v["stuck"] or v["failed_axis"] != -1:
-            return [self.sample(_Rates(w), t) for w, t in zip(omega_rows, times, strict=True)]
+            return None
         normals, unif = self._draws.take(k)
         self.n_samples += k
         last = self._last_t
@@ -229,14 +226,9 @@ class Gyro(Sensor):
         noise = 0.5 * (b_new + b_old) + (ns * self._sig_white) * normals[:, :3]
         t = np.array(times)
         values = self._finish_rows(np.array(omega_rows, dtype=float), noise, unif, t, v)
+        values.setflags(write=False)  # the reports are views of it
         self._last_value = values[-1]
-        keep = unif[:, 0] >= v["dropout_prob"]
-        cov = self._cov
-        lat = self.latency_s
-        return [
-            Measurement.trusted(ti, self.name, values[j], cov, ti + lat, True) if keep[j] else None
-            for j, ti in enumerate(times)
-        ]
+        return values, True, unif[:, 0] >= v["dropout_prob"]
 
 
 class _Attitude:

@@ -45,9 +45,9 @@ import numpy as np
 
 from sim.inputs import DeclaredInputs
 from sim.models import quaternion as Q
-from sim.models.interfaces import Measurement
+from sim.models.interfaces import Measurement, MeasurementBlock
 
-__all__ = ["Sensor", "qexp", "qmul", "qnormalize", "qrotate_matrix"]
+__all__ = ["Sensor", "block_of", "qexp", "qmul", "qnormalize", "qrotate_matrix"]
 
 #: Rows of random draws fetched from the generator at once (amortises the ~1 us call overhead).
 _BLOCK = 256
@@ -101,6 +101,37 @@ class _Draws:
             return self._norm[i : i + k], self._unif[i : i + k]
         rows = [self.next() for _ in range(k)]
         return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+
+
+class TickView:
+    """The truth state at an earlier tick of a stretch, for the attitude-only sensors: its
+    attitude and body rate from the World's history, the rest (the Sun direction, updated only
+    at the power step) from the state."""
+
+    __slots__ = ("_state", "omega_b", "q_i_b")
+
+    def __init__(self, state: Any, q_i_b: Any, omega_b: Any) -> None:
+        self._state = state
+        self.q_i_b = q_i_b
+        self.omega_b = omega_b
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._state, name)
+
+
+def block_of(ms: list[Measurement]) -> MeasurementBlock:
+    """A MeasurementBlock of Measurements of one value size (a fallback's, one by one)."""
+    n = len(ms)
+    values = np.array([m.value for m in ms]) if n else np.empty((0, 1))
+    values.setflags(write=False)
+    return MeasurementBlock(
+        np.array([m.t_s for m in ms], dtype=float),
+        tuple(m.sensor_id for m in ms),
+        values,
+        tuple(m.cov for m in ms),
+        np.array([m.t_avail_s for m in ms], dtype=float),
+        np.array([m.valid for m in ms], dtype=bool),
+    )
 
 
 def _scalar(value: Any) -> float:
@@ -230,6 +261,58 @@ class Sensor:
         return Measurement.trusted(
             t_s, self.name, value, self._cov_of(value), t_s + self.latency_s, bool(valid)
         )
+
+    # --- many due samples at once (the fast sensors over a stretch of ticks) ----------------
+
+    #: ``_rows(q_rows, omega_rows, times, state) -> (values (k, n), valid, keep (k,)) | None``:
+    #: a sensor that can sample rows at once defines it (None: not now, sample by sample);
+    #: ``_row_view(q_i_b, omega_b, state)``: the state a single sample of a row reads.
+    _rows = None
+
+    def sample_rows(
+        self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
+    ) -> list[Measurement | None]:
+        """:meth:`sample` at the consecutive due ``times`` of a stretch, with each tick's
+        attitude ``q_rows`` (k, 4) and body rate ``omega_rows`` (k, 3) and the rest of
+        ``state`` as now; None where a sample reports nothing."""
+        rows = self._rows
+        got = None if rows is None else rows(q_rows, omega_rows, times, state)
+        if got is None:
+            return self._rows_one_by_one(q_rows, omega_rows, times, state)
+        values, valid, keep = got
+        cov, lat, name = self._cov, self.latency_s, self.name
+        return [
+            Measurement.trusted(t, name, values[j], cov, t + lat, valid) if keep[j] else None
+            for j, t in enumerate(times)
+        ]
+
+    def sample_block(
+        self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
+    ) -> MeasurementBlock:
+        """:meth:`sample_rows` as one MeasurementBlock of the reports (no per-report objects)."""
+        rows = self._rows
+        got = None if rows is None else rows(q_rows, omega_rows, times, state)
+        if got is None:
+            ms = [m for m in self._rows_one_by_one(q_rows, omega_rows, times, state) if m]
+            return block_of(ms)
+        values, valid, keep = got
+        t = np.asarray(times, dtype=float)
+        if not keep.all():
+            t, values = t[keep], values[keep]
+        n = len(t)
+        return MeasurementBlock(
+            t, (self.name,) * n, values, (self._cov,) * n, t + self.latency_s, np.full(n, valid)
+        )
+
+    def _row_view(self, q_i_b: np.ndarray, omega_b: np.ndarray, state: Any) -> Any:
+        return TickView(state, q_i_b, omega_b)
+
+    def _rows_one_by_one(self, q_rows, omega_rows, times, state) -> list[Measurement | None]:
+        view = self._row_view
+        return [
+            self.sample(view(q, w, state), t)
+            for q, w, t in zip(q_rows, omega_rows, times, strict=True)
+        ]
 
     def _finish_rows(
         self, x: np.ndarray, noise: np.ndarray, unif: np.ndarray, times: np.ndarray, v: dict

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.models.interfaces import Measurement
+from sim.models.interfaces import Measurement, MeasurementBlock
 from sim.sensors.base import _BLOCK, Sensor, _scalar
 
 __all__ = ["ScalarGroup", "groupable"]
@@ -65,9 +65,11 @@ class ScalarGroup:
         self.period_s = periods.pop()
         self.attitude_only = all(s.attitude_only for s in members)
         m = len(members)
-        self._names = [s.name for s in members]
-        self._covs = [s._cov for s in members]
-        self._latency = [s.latency_s for s in members]
+        self._names = tuple(s.name for s in members)
+        self._covs = tuple(s._cov for s in members)
+        self._latency = np.array([s.latency_s for s in members])
+        self._valid = np.ones(m, dtype=bool)
+        self._valid.setflags(write=False)
         self._sigma = np.array([s._sigma for s in members])
         self._lsb = np.array([s._lsb for s in members])
         self._quantised = self._lsb > 0.0
@@ -145,8 +147,9 @@ class ScalarGroup:
             lit[:] = False
         return np.where(lit, c, 0.0), np.where(lit, self._noise_sigma * normals, 0.0)
 
-    def sample(self, state: Any, t_s: float) -> list[Measurement]:
-        """Every member's sample at ``t_s`` (those reported: dropouts left out), in order."""
+    def sample_block(self, state: Any, t_s: float) -> MeasurementBlock:
+        """Every member's sample at ``t_s`` (those reported: dropouts left out), in order, as
+        one MeasurementBlock."""
         normals, unif = self._row()
         self.n_samples += 1
         versions = tuple(i.version for i in self._inputs)
@@ -174,19 +177,29 @@ class ScalarGroup:
             x = np.where(self._stuck, self._last, x)
         self._last[~self._stuck] = x[~self._stuck]
         self._has_last[~self._stuck] = True
-        x.setflags(write=False)  # the reports below are views of it
-        make, names, covs, lat = Measurement.trusted, self._names, self._covs, self._latency
+        x = x[:, None]
+        x.setflags(write=False)  # the reports are views of it
         if self._any_drop:
             keep = unif[:, 0] >= self._dropout
-            return [
-                make(t_s, names[j], x[j : j + 1], covs[j], t_s + lat[j], True)
-                for j in range(len(names))
-                if keep[j]
-            ]
-        return [
-            make(t_s, names[j], x[j : j + 1], covs[j], t_s + lat[j], True)
-            for j in range(len(names))
-        ]
+            idx = np.flatnonzero(keep).tolist()
+            n = len(idx)
+            kept = x[keep]
+            kept.setflags(write=False)
+            return MeasurementBlock(
+                np.full(n, t_s),
+                tuple(self._names[j] for j in idx),
+                kept,
+                tuple(self._covs[j] for j in idx),
+                t_s + self._latency[keep],
+                np.ones(n, dtype=bool),
+            )
+        return MeasurementBlock(
+            np.full(len(x), t_s), self._names, x, self._covs, t_s + self._latency, self._valid
+        )
+
+    def sample(self, state: Any, t_s: float) -> list[Measurement]:
+        """Every member's sample at ``t_s`` (those reported: dropouts left out), in order."""
+        return list(self.sample_block(state, t_s))
 
     def set_t0(self, t0_s: float) -> None:
         """Start of the run (drift_start_s counts from it), as SensorSuite sets it on sensors."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sim.models.interfaces import Measurement
+from sim.models.interfaces import Measurement, MeasurementBlock
 from sim.seeding import RunSeeds
 from sim.sensors.attitude_sensors import (
     SUN_SENSOR_FACES,
@@ -23,7 +23,7 @@ from sim.sensors.attitude_sensors import (
     SunSensor,
     WheelTachometer,
 )
-from sim.sensors.base import Sensor
+from sim.sensors.base import Sensor, TickView
 from sim.sensors.comms_sensors import DownlinkCn0
 from sim.sensors.config import SensorsConfig
 from sim.sensors.groups import ScalarGroup, groupable
@@ -76,22 +76,6 @@ def _specs(c: SensorsConfig) -> list[tuple[str, Any]]:
     out.append(("nav_camera", lambda rng: NavCamera("nav_camera", c.nav_camera, rng)))
     out.append(("downlink_cn0", lambda rng: DownlinkCn0("downlink_cn0", c.downlink_cn0, rng)))
     return out
-
-
-class _TickView:
-    """The truth state at an earlier tick of a stretch, for the attitude-only sensors: its
-    attitude and body rate from the World's history, the rest (the Sun direction, updated only
-    at the power step) from the state."""
-
-    __slots__ = ("_state", "omega_b", "q_i_b")
-
-    def __init__(self, state: Any, q_i_b: Any, omega_b: Any) -> None:
-        self._state = state
-        self.q_i_b = q_i_b
-        self.omega_b = omega_b
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._state, name)
 
 
 class SensorSuite:
@@ -183,26 +167,9 @@ class SensorSuite:
         stretch, whose attitudes and body rates are ``q_rows`` and ``omega_rows`` (one row per
         tick; the rest of the state, the Sun direction, is as now): in the order
         :meth:`sample` would have given them tick by tick. Times are ``t0_s + tick * dt``."""
-        dt = self.attitude_dt_s
-        times = [t0_s + n * dt for n in ticks]
-        if self._last_tick is not None and ticks[0] <= self._last_tick:
-            raise ValueError(f"tick {ticks[0]} is not after the last sampled tick")
-        per_sensor = []
-        for k, sensor in only:
-            due = [j for j, n in enumerate(ticks) if n % k == 0]
-            if not due:
-                continue
-            rows = getattr(sensor, "sample_rows", None)  # a vectorised block, if it has one
-            if rows is not None:
-                ms = rows(q_rows[due], omega_rows[due], [times[j] for j in due], state)
-            else:
-                ms = [
-                    sensor.sample(_TickView(state, q_rows[j], omega_rows[j]), times[j]) for j in due
-                ]
-            per_sensor.append(dict(zip(due, ms, strict=True)))
-        self._last_tick = ticks[-1]
+        per_sensor = self._history(state, q_rows, omega_rows, t0_s, ticks, only, blocks=False)
         out: list[Measurement] = []
-        for j in range(len(times)):
+        for j in range(len(ticks)):
             for got in per_sensor:
                 m = got.get(j)
                 if m is None:
@@ -213,28 +180,81 @@ class SensorSuite:
                     out.append(m)
         return out
 
+    def history_items(
+        self,
+        state: Any,
+        q_rows: Any,
+        omega_rows: Any,
+        t0_s: float,
+        ticks: range,
+        only: list[tuple[int, Sensor]],
+    ) -> list[MeasurementBlock]:
+        """:meth:`sample_history` as MeasurementBlocks, sensor by sensor (not in tick order:
+        what the runner hands on, without a Python object per report)."""
+        per_sensor = self._history(state, q_rows, omega_rows, t0_s, ticks, only, blocks=True)
+        return [b for got in per_sensor for b in got]
+
+    def _history(self, state, q_rows, omega_rows, t0_s, ticks, only, blocks: bool) -> list:
+        dt = self.attitude_dt_s
+        times = [t0_s + n * dt for n in ticks]
+        if self._last_tick is not None and ticks[0] <= self._last_tick:
+            raise ValueError(f"tick {ticks[0]} is not after the last sampled tick")
+        per_sensor: list = []
+        for k, sensor in only:
+            due = [j for j, n in enumerate(ticks) if n % k == 0]
+            if not due:
+                continue
+            at = [times[j] for j in due]
+            if isinstance(sensor, ScalarGroup):
+                views = (TickView(state, q_rows[j], omega_rows[j]) for j in due)
+                if blocks:
+                    per_sensor.append(
+                        [sensor.sample_block(v, t) for v, t in zip(views, at, strict=True)]
+                    )
+                else:
+                    ms = [sensor.sample(v, t) for v, t in zip(views, at, strict=True)]
+                    per_sensor.append(dict(zip(due, ms, strict=True)))
+            elif blocks:
+                per_sensor.append([sensor.sample_block(q_rows[due], omega_rows[due], at, state)])
+            else:
+                ms = sensor.sample_rows(q_rows[due], omega_rows[due], at, state)
+                per_sensor.append(dict(zip(due, ms, strict=True)))
+        self._last_tick = ticks[-1]
+        return per_sensor
+
     def sample(
         self, state: Any, t_s: float, only: list[tuple[int, Sensor]] | None = None
     ) -> list[Measurement]:
         """Measurements of the sensors due at ``t_s`` (each sensor at most once per tick), in
         the suite's order; ``only``: a sub-list of :attr:`schedule` to consider (the caller
         knows no other sensor is due then)."""
+        out: list[Measurement] = []
+        for x in self.sample_items(state, t_s, only):
+            if type(x) is MeasurementBlock:
+                out += x
+            else:
+                out.append(x)
+        return out
+
+    def sample_items(
+        self, state: Any, t_s: float, only: list[tuple[int, Sensor]] | None = None
+    ) -> list[Measurement | MeasurementBlock]:
+        """:meth:`sample` with each group's reports as one MeasurementBlock."""
         n = self.tick_of(t_s)
         if self._last_tick is not None and n <= self._last_tick:
             if n == self._last_tick:
                 return []
             raise ValueError(f"t_s={t_s!r} is earlier than the last sampled tick")
         self._last_tick = n
-        out: list[Measurement] = []
+        out: list[Measurement | MeasurementBlock] = []
         for k, sensor in self._every if only is None else only:
             if n % k == 0:
-                m = sensor.sample(state, t_s)
-                if m is None:
-                    continue
-                if type(m) is list:  # a group's
-                    out += m
+                if isinstance(sensor, ScalarGroup):
+                    out.append(sensor.sample_block(state, t_s))
                 else:
-                    out.append(m)
+                    m = sensor.sample(state, t_s)
+                    if m is not None:
+                        out.append(m)
         return out
 
 
