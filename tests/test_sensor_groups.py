@@ -4,6 +4,8 @@ without fault inputs; and a grouped sensor cannot be sampled behind its group's 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -14,9 +16,17 @@ from sim.sensors import SensorSuite
 from sim.sensors.groups import ScalarGroup
 
 
-def _suites(seed: int = 11):
+def _suites(seed: int = 11, quantised: bool = False):
     run = build(default_scenario(), knowledge=None, seed=seed)
     cfg = sensors_config(run.scenario)
+    if quantised:  # ADC steps (none by default), ties included: tachometer step 0.5 rpm
+        r = dataclasses.replace
+        cfg = r(
+            cfg,
+            wheel_tach=r(cfg.wheel_tach, lsb_rpm=0.5),
+            bus_voltage=r(cfg.bus_voltage, lsb=0.02),
+            battery_current=r(cfg.battery_current, lsb=1e-3),
+        )
     dt = run.scenario.steps.attitude_s
     grouped = SensorSuite(cfg, RunSeeds(seed), dt, t0_s=run.world.t0_s)
     single = SensorSuite(cfg, RunSeeds(seed), dt, t0_s=run.world.t0_s, grouped=False)
@@ -58,9 +68,9 @@ def test_the_default_suite_groups_its_one_hertz_scalar_channels():
     assert not any(isinstance(x, ScalarGroup) for _, x in single.schedule)
 
 
-@pytest.mark.parametrize("faulty", [False, True])
-def test_grouped_samples_are_the_single_samples_bit_for_bit(faulty):
-    world, grouped, single = _suites()
+@pytest.mark.parametrize("faulty, quantised", [(False, False), (True, False), (True, True)])
+def test_grouped_samples_are_the_single_samples_bit_for_bit(faulty, quantised):
+    world, grouped, single = _suites(quantised=quantised)
     n = 0
     for k in range(3000):  # 300 s of ticks: more than one block of 256 draws per channel
         world.step()
@@ -75,6 +85,9 @@ def test_grouped_samples_are_the_single_samples_bit_for_bit(faulty):
         b = single.sample(world.state, world.t_s)
         _same(a, b)
         n += len(a)
+        if quantised and a:
+            bus = next(m.value[0] for m in a if m.sensor_id == "bus_voltage")
+            assert abs(bus / 0.02 - round(bus / 0.02)) < 1e-9  # on the ADC's steps
     assert n > 300 * 28
 
 

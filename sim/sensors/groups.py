@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 
 from sim.models.interfaces import Measurement, MeasurementBlock
@@ -35,6 +36,36 @@ __all__ = ["ScalarGroup", "groupable"]
 def groupable(sensor: Sensor) -> str | None:
     """The kind of group ``sensor`` can join ("element" or "sun_cosine"), None for none."""
     return getattr(sensor, "group_truth", None) if sensor.size == 1 else None
+
+
+@numba.njit(cache=True)
+def _pipeline_kernel(
+    x, noise, unif, te, sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi, stuck, last,
+    has_last, out
+):  # fmt: skip
+    """Sensor._finish_scalar over the members, compiled (numpy on 28 elements costs ~1 us an
+    operation, the whole pass ~40 us): the same IEEE operations in the same order, member by
+    member, so the same bits (pinned against sample by sample in tests/test_sensor_groups.py).
+    ``last``/``has_last``: each member's held value (stuck), updated here; result in ``out``."""
+    for j in range(x.shape[0]):
+        v = x[j] * sf[j] + bias[j]
+        if te >= drift_t0[j]:
+            v += drift[j] * (te - drift_t0[j])
+        v += noise[j]
+        if unif[j, 1] < spike_p[j]:
+            v += spike_mag[j] if unif[j, 2] >= 0.5 else -spike_mag[j]
+        if lsb[j] > 0.0:
+            v = np.rint(v / lsb[j]) * lsb[j]  # half to even, as Python's round
+        v = min(max(v, lo[j]), hi[j])
+        if stuck[j]:
+            if not has_last[j]:
+                last[j] = v
+                has_last[j] = True
+            v = last[j]
+        else:
+            last[j] = v
+            has_last[j] = True
+        out[j, 0] = v
 
 
 class _Grouped:
@@ -156,28 +187,27 @@ class ScalarGroup:
         if versions != self._versions:
             self._derive()
         x, noise = self._truth(state, normals)
-        # The pipeline of Sensor._finish_scalar, over the members.
-        x = x * self._sf + self._bias
-        te = t_s - self._t0
-        x = np.where(te >= self._drift_t0, x + self._drift * (te - self._drift_t0), x)
-        x = x + noise
-        spike = unif[:, 1] < self._spike_p
-        if spike.any():
-            x = np.where(
-                spike, x + np.where(unif[:, 2] >= 0.5, self._spike_mag, -self._spike_mag), x
-            )
-        q = self._quantised
-        if q.any():
-            x[q] = np.round(x[q] / self._lsb[q]) * self._lsb[q]
-        x = np.minimum(np.maximum(x, self._lo), self._hi)
-        if self._any_stuck:
-            first = self._stuck & ~self._has_last
-            self._last[first] = x[first]
-            self._has_last |= first
-            x = np.where(self._stuck, self._last, x)
-        self._last[~self._stuck] = x[~self._stuck]
-        self._has_last[~self._stuck] = True
-        x = x[:, None]
+        out = np.empty((len(x), 1))
+        _pipeline_kernel(
+            x,
+            noise,
+            unif,
+            t_s - self._t0,
+            self._sf,
+            self._bias,
+            self._drift,
+            self._drift_t0,
+            self._spike_p,
+            self._spike_mag,
+            self._lsb,
+            self._lo,
+            self._hi,
+            self._stuck,
+            self._last,
+            self._has_last,
+            out,
+        )
+        x = out
         x.setflags(write=False)  # the reports are views of it
         if self._any_drop:
             keep = unif[:, 0] >= self._dropout
