@@ -85,9 +85,9 @@ def test_grouped_samples_are_the_single_samples_bit_for_bit(faulty, quantised):
         b = single.sample(world.state, world.t_s)
         _same(a, b)
         n += len(a)
-        if quantised and a:
-            bus = next(m.value[0] for m in a if m.sensor_id == "bus_voltage")
-            assert abs(bus / 0.02 - round(bus / 0.02)) < 1e-9  # on the ADC's steps
+        for m in a if quantised else ():
+            if m.sensor_id == "bus_voltage":  # on the ADC's steps
+                assert abs(m.value[0] / 0.02 - round(m.value[0] / 0.02)) < 1e-9
     assert n > 300 * 28
 
 
