@@ -225,7 +225,13 @@ class World:
                 self.cmd_sep_gimbal_rad = (float(g[0]), float(g[1]))
             self._update_sep()
         elif t == "wings":
-            self.cmd_wing_angle_rad = float(self._vector([v], 1, t)[0])
+            try:
+                angle = float(v)
+            except (TypeError, ValueError):
+                angle = math.nan
+            if not math.isfinite(angle):
+                raise ValueError(f"command wings: expected 1 finite number, got {v!r}")
+            self.cmd_wing_angle_rad = angle
         elif t == "transmitter":
             self.state.transmitting = bool(v)
         elif t == "link_rate":  # bit/s, held across passes; None: plan each pass from the design
@@ -242,8 +248,11 @@ class World:
 
     @staticmethod
     def _vector(v, n: int, name: str) -> np.ndarray:
-        a = np.asarray(v, dtype=float).reshape(-1)
-        if a.shape != (n,) or not np.all(np.isfinite(a)):
+        if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,):
+            a = v.copy()  # the world's own copy (the thruster cache keys on its identity)
+        else:
+            a = np.asarray(v, dtype=float).reshape(-1)
+        if a.shape != (n,) or not np.isfinite(a).all():
             raise ValueError(f"command {name}: expected {n} finite numbers, got {v!r}")
         return a
 
