@@ -167,3 +167,12 @@ def test_perturb_rows_kernel_is_the_scalar_composition_row_by_row():
     assert np.all(out[:, 3] >= 0.0)
     with pytest.raises(ValueError, match="zero or non-finite"):
         Q.perturb_rows_kernel(np.full((1, 4), np.nan), np.zeros((1, 3)), out[:1])
+
+
+def test_multiply_rows_kernel_is_multiply_row_by_row_bit_for_bit():
+    rng = np.random.default_rng(6)
+    p, q = rng.standard_normal((50, 4)), rng.standard_normal(4)
+    out = np.empty((50, 4))
+    Q.multiply_rows_kernel(p, q, out)
+    assert out.tobytes() == Q.multiply_rows(p, q).tobytes()
+    assert out[7].tobytes() == Q.multiply(p[7], q).tobytes()

@@ -198,6 +198,18 @@ def from_rotvec(phi: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def multiply_rows_kernel(p: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
+    """:func:`multiply_rows` compiled into ``out`` (N, 4): the same expression row by row."""
+    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
+    for j in range(p.shape[0]):
+        px, py, pz, pw = p[j, 0], p[j, 1], p[j, 2], p[j, 3]
+        out[j, 0] = pw * qx + qw * px + py * qz - pz * qy
+        out[j, 1] = pw * qy + qw * py + pz * qx - px * qz
+        out[j, 2] = pw * qz + qw * pz + px * qy - py * qx
+        out[j, 3] = pw * qw - px * qx - py * qy - pz * qz
+
+
+@numba.njit(cache=True)
 def perturb_rows_kernel(q_rows: np.ndarray, phi_rows: np.ndarray, out: np.ndarray) -> None:
     """``out[j] = normalize(multiply(q_rows[j], from_rotvec(phi_rows[j])))`` for each row
     (k, 4) and (k, 3): a small rotation ``phi`` [rad] applied on the right of each attitude, in

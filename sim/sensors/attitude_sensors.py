@@ -108,7 +108,8 @@ class StarTracker(Sensor):
             self._mis_obj = mis
             phi = np.array(mis, dtype=float).reshape(3)
             self._set_mount(qnormalize(qmul(self._q_b_st, qexp(phi))))
-        q_true = Q.multiply_rows(q_rows, self._q_mount)  # q_i_b (x) q_b_st, row by row
+        q_true = np.empty((k, 4))  # q_i_b (x) q_b_st, row by row
+        Q.multiply_rows_kernel(q_rows, self._q_mount, q_true)
         ux, uy, uz = np.asarray(state.u_sun_b, dtype=float).tolist()
         bx, by, bz = self._boresight_b.tolist()
         blinded = ux * bx + uy * by + uz * bz >= self._cos_excl - 1e-12
