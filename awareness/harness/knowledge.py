@@ -29,22 +29,30 @@ class PerfectKnowledge:
         return self.read()
 
     def read(self) -> Knowledge:
+        """A copy of the truth now: every array copied (the World updates its state in place),
+        ``soc`` the mean over the packs.
+
+        Built positionally, the SoC mean in plain floats: this runs at every control step, where
+        keyword construction and numpy's mean of two numbers cost more than the rest of the
+        read (``sum / n`` adds in the same order as numpy's mean for fewer than 8 packs and to
+        rounding beyond)."""
         st = self.world.state
+        soc = st.battery_soc.tolist()
         return Knowledge(
-            t_s=st.t_s,
-            source=PERFECT,
-            q_i_b=st.q_i_b.copy(),
-            omega_b=st.omega_b.copy(),
-            wheel_speeds_rad_s=st.wheel_speeds_rad_s.copy(),
-            r_sc_sun_i=st.r_sc_sun_i.copy(),
-            v_sc_sun_i=st.v_sc_sun_i.copy(),
-            r_sb_sun_i=st.r_sb_sun_i.copy(),
-            v_sb_sun_i=st.v_sb_sun_i.copy(),
-            r_earth_sun_i=st.r_earth_sun_i.copy(),
-            soc=float(np.mean(st.battery_soc)),
-            mass_kg=st.mass_kg,
-            data_stored_bytes=st.data_stored_bytes,
-            sep_propellant_kg=st.sep_propellant_kg,
+            st.t_s,
+            PERFECT,
+            st.q_i_b.copy(),
+            st.omega_b.copy(),
+            st.wheel_speeds_rad_s.copy(),
+            st.r_sc_sun_i.copy(),
+            st.v_sc_sun_i.copy(),
+            st.r_sb_sun_i.copy(),
+            st.v_sb_sun_i.copy(),
+            st.r_earth_sun_i.copy(),
+            sum(soc) / len(soc),
+            st.mass_kg,
+            st.data_stored_bytes,
+            st.sep_propellant_kg,
         )
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy.optimize import nnls
 
@@ -49,7 +50,8 @@ def _positive(name: str, x: float) -> float:
 
 
 def _v(name: str, x, n: int) -> np.ndarray:
-    a = np.asarray(x, dtype=float).reshape(-1)
+    """A new writable float64 (n,) array (the kernels' one signature), refused unless finite."""
+    a = np.array(x, dtype=float).reshape(-1)
     if a.shape != (n,) or not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be {n} finite numbers, got {x!r}")
     return a
@@ -62,6 +64,77 @@ def _unit_rows(name: str, x) -> np.ndarray:
     if np.any(np.abs(np.linalg.norm(a, axis=1) - 1.0) > 1e-6):
         raise ValueError(f"{name} rows must be unit vectors")
     return a
+
+
+# ----------------------------------------------------------------------------------------------
+# Compiled kernels
+# ----------------------------------------------------------------------------------------------
+# Allocation runs at every control step: as numpy on 3- and 4-vectors (a dozen calls of about
+# 1 us each, and the validation) it cost some 40 us a step. The kernels are unchecked: the
+# public methods validate once, and pass writable float64 arrays (one signature per kernel; a
+# deep copy or a pickle of a read-only array is writable, so the private copies are writable).
+# awareness.onboard.flight_software fuses copies of them into its control-step kernel (a numba
+# kernel calling another module's kernels is not re-cached when that module changes);
+# tests/test_fsw_kernels.py pins them to the numpy forms.
+
+
+@numba.njit(cache=True)
+def wheel_torques_kernel(A_pinv, max_torque_nm, u_b, tau):
+    """Motor torques ``tau = -A^+ u`` [N m] into ``tau`` (n,), scaled uniformly to
+    ``max_torque_nm``; returns the scale in (0, 1]. ``A_pinv`` (n, 3), ``u_b`` (3,) [N m, body]."""
+    peak = 0.0
+    for i in range(tau.shape[0]):
+        tau[i] = -(A_pinv[i, 0] * u_b[0] + A_pinv[i, 1] * u_b[1] + A_pinv[i, 2] * u_b[2])
+        peak = max(peak, abs(tau[i]))
+    scale = 1.0
+    if peak > max_torque_nm:
+        scale = max_torque_nm / peak
+        for i in range(tau.shape[0]):
+            tau[i] = tau[i] * scale
+    return scale
+
+
+@numba.njit(cache=True)
+def desat_update_kernel(active, axes_b, A_pinv, inertia, max_speed, params, w):
+    """Desaturation.update: the new state of the hysteresis. ``axes_b`` (n, 3), ``A_pinv``
+    (n, 3), ``inertia`` [kg m^2] and ``max_speed`` [rad/s] of the wheels; ``params`` the
+    Desaturation's (start, stop, gain, max torque, h_target (3)); ``w`` (n,) speeds [rad/s]."""
+    n = w.shape[0]
+    if not active:
+        peak = 0.0
+        for i in range(n):
+            peak = max(peak, abs(w[i]))
+        return peak > params[0] * max_speed
+    # Momentum still to remove, h - h_target with h = I_w A w, carried by minimum-norm speeds.
+    e0 = e1 = e2 = 0.0
+    for i in range(n):
+        e0 += axes_b[i, 0] * w[i]
+        e1 += axes_b[i, 1] * w[i]
+        e2 += axes_b[i, 2] * w[i]
+    e0, e1, e2 = inertia * e0 - params[4], inertia * e1 - params[5], inertia * e2 - params[6]
+    peak = 0.0
+    for i in range(n):
+        peak = max(peak, abs((A_pinv[i, 0] * e0 + A_pinv[i, 1] * e1 + A_pinv[i, 2] * e2) / inertia))
+    return not peak < params[1] * max_speed
+
+
+@numba.njit(cache=True)
+def desat_torque_kernel(axes_b, inertia, params, w, T):
+    """Desaturation.torque_b into ``T`` (3,): ``-gain (h - h_target)`` [N m], magnitude-limited
+    (arguments as :func:`desat_update_kernel`)."""
+    h0 = h1 = h2 = 0.0
+    for i in range(w.shape[0]):
+        h0 += axes_b[i, 0] * w[i]
+        h1 += axes_b[i, 1] * w[i]
+        h2 += axes_b[i, 2] * w[i]
+    g = params[2]
+    T[0] = -g * (inertia * h0 - params[4])
+    T[1] = -g * (inertia * h1 - params[5])
+    T[2] = -g * (inertia * h2 - params[6])
+    n = math.sqrt(T[0] * T[0] + T[1] * T[1] + T[2] * T[2])
+    if n > params[3]:
+        c = params[3] / n
+        T[0], T[1], T[2] = T[0] * c, T[1] * c, T[2] * c
 
 
 # ----------------------------------------------------------------------------------------------
@@ -103,6 +176,9 @@ class WheelAllocator:
     wheel_inertia_kg_m2: float
     A: np.ndarray = field(init=False, repr=False)
     A_pinv: np.ndarray = field(init=False, repr=False)
+    #: Writable copies of ``axes_b`` and ``A_pinv`` for the kernels (see "Compiled kernels").
+    _axes_k: np.ndarray = field(init=False, repr=False)
+    _pinv_k: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         axes = _unit_rows("axes_b", self.axes_b)
@@ -115,6 +191,8 @@ class WheelAllocator:
         s(self, "wheel_inertia_kg_m2", _positive("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2))
         s(self, "A", _ro(axes.T))
         s(self, "A_pinv", _ro(np.linalg.pinv(axes.T)))
+        s(self, "_axes_k", np.array(self.axes_b))
+        s(self, "_pinv_k", np.array(self.A_pinv))
 
     @property
     def n(self) -> int:
@@ -129,14 +207,12 @@ class WheelAllocator:
     def allocate(
         self, u_b: np.ndarray, wheel_speeds_rad_s: np.ndarray | None = None
     ) -> WheelAllocation:
-        """Motor torques for the body torque ``u_b``: ``tau = -A^+ u`` scaled to the limit."""
+        """Motor torques [N m] for the body torque ``u_b`` [N m, body axes]: ``tau = -A^+ u``
+        scaled to the limit; ``wheel_speeds_rad_s`` (n,) relative to the body, for the
+        speed-limited flags."""
         u = _v("u_b", u_b, 3)
-        tau = -(self.A_pinv @ u)
-        peak = float(np.max(np.abs(tau)))
-        scale = 1.0
-        if peak > self.max_torque_nm:
-            scale = self.max_torque_nm / peak
-            tau = tau * scale
+        tau = np.empty(self.n)
+        scale = wheel_torques_kernel(self._pinv_k, self.max_torque_nm, u, tau)
         if wheel_speeds_rad_s is None:
             limited = np.zeros(self.n, dtype=bool)
         else:
@@ -256,6 +332,8 @@ class Desaturation:
     gain_per_s: float = 1.0 / 30.0
     max_torque_nm: float = 1.5e-3
     h_target_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: (start, stop, gain, max torque, h_target (3)) for the kernels (see "Compiled kernels").
+    _params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("start_fraction", "stop_fraction"):
@@ -273,23 +351,41 @@ class Desaturation:
         if h.shape != (3,) or not np.all(np.isfinite(h)):
             raise ValueError(f"h_target_b must be a finite 3-vector, got {self.h_target_b!r}")
         object.__setattr__(self, "h_target_b", tuple(float(x) for x in h))
+        object.__setattr__(
+            self,
+            "_params",
+            np.array(
+                [
+                    self.start_fraction,
+                    self.stop_fraction,
+                    self.gain_per_s,
+                    self.max_torque_nm,
+                    *self.h_target_b,
+                ],
+                dtype=float,
+            ),
+        )
 
     def update(self, active: bool, wheels: WheelAllocator, wheel_speeds_rad_s: np.ndarray) -> bool:
-        """New desaturation state from the hysteresis (see the class docstring)."""
+        """New desaturation state from the hysteresis (see the class docstring); wheel speeds
+        [rad/s] relative to the body."""
         w = _v("wheel_speeds_rad_s", wheel_speeds_rad_s, wheels.n)
-        lim = wheels.max_speed_rad_s
-        if not active:
-            return bool(np.max(np.abs(w)) > self.start_fraction * lim)
-        excess = wheels.momentum_b(w) - np.asarray(self.h_target_b)
-        speeds = (wheels.A_pinv @ excess) / wheels.wheel_inertia_kg_m2
-        return not bool(np.max(np.abs(speeds)) < self.stop_fraction * lim)
+        return desat_update_kernel(
+            bool(active),
+            wheels._axes_k,
+            wheels._pinv_k,
+            wheels.wheel_inertia_kg_m2,
+            wheels.max_speed_rad_s,
+            self._params,
+            w,
+        )
 
     def torque_b(self, wheels: WheelAllocator, wheel_speeds_rad_s: np.ndarray) -> np.ndarray:
-        """Dumping torque ``T = -gain (h - h_target)``, magnitude-limited [N m]."""
-        h = wheels.momentum_b(wheel_speeds_rad_s)
-        T = -self.gain_per_s * (h - np.asarray(self.h_target_b))
-        n = float(np.linalg.norm(T))
-        return T * (self.max_torque_nm / n) if n > self.max_torque_nm else T
+        """Dumping torque ``T = -gain (h - h_target)``, magnitude-limited [N m], body axes."""
+        w = _v("wheel_speeds_rad_s", wheel_speeds_rad_s, wheels.n)
+        T = np.empty(3)
+        desat_torque_kernel(wheels._axes_k, wheels.wheel_inertia_kg_m2, self._params, w, T)
+        return T
 
 
 @dataclass(frozen=True)
@@ -323,16 +419,23 @@ def allocate_actuators(
     the wheels take all of ``u_b``.
     """
     w = _v("wheel_speeds_rad_s", wheel_speeds_rad_s, wheels.n)
+    u = _v("u_b", u_b, 3)
     active = False
     T = np.zeros(3)
     forces = np.zeros(thrusters.n if thrusters is not None else 0)
     thr_sat = False
     if thrusters is not None and desat is not None:
-        active = desat.update(bool(desat_active), wheels, w)
+        I_w, p = wheels.wheel_inertia_kg_m2, desat._params
+        active = desat_update_kernel(
+            bool(desat_active), wheels._axes_k, wheels._pinv_k, I_w, wheels.max_speed_rad_s, p, w
+        )
         if active:
-            ta = thrusters.allocate(desat.torque_b(wheels, w))
+            T_req = np.empty(3)
+            desat_torque_kernel(wheels._axes_k, I_w, p, w, T_req)
+            ta = thrusters.allocate(T_req)
             forces, T, thr_sat = ta.forces_n, ta.torque_b, ta.saturated
-    wa = wheels.allocate(_v("u_b", u_b, 3) - T, w)
+            u = u - T
+    wa = wheels.allocate(u, w)
     return ActuatorCommands(wa.torques_nm, forces, active, wa.torque_b, T, wa.saturated, thr_sat)
 
 
@@ -344,4 +447,7 @@ __all__ = [
     "WheelAllocation",
     "WheelAllocator",
     "allocate_actuators",
+    "desat_torque_kernel",
+    "desat_update_kernel",
+    "wheel_torques_kernel",
 ]

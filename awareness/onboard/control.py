@@ -61,6 +61,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 
@@ -86,26 +87,123 @@ def _v3(name: str, x) -> np.ndarray:
     return a
 
 
-def _floats3(name: str, x) -> tuple[float, float, float]:
-    try:
-        v = x.tolist() if isinstance(x, np.ndarray) else [float(c) for c in x]
-        a, b, c = v
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite 3-vector, got {x!r}") from None
-    if not math.isfinite(a + b + c):
-        raise ValueError(f"{name} must be a finite 3-vector, got {x!r}")
-    return float(a), float(b), float(c)
+_V3 = "3-vector"
+_QUAT = "quaternion [x, y, z, w]"
 
 
-def _floats4(name: str, x) -> tuple[float, float, float, float]:
+def _vec(name: str, x, n: int, what: str) -> np.ndarray:
+    """``x`` as a new writable float64 array of shape ``(n,)`` (the kernels' one signature),
+    refused unless finite."""
     try:
-        v = x.tolist() if isinstance(x, np.ndarray) else [float(c) for c in x]
-        a, b, c, d = v
+        a = np.array(x, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite quaternion [x, y, z, w], got {x!r}") from None
-    if not math.isfinite(a + b + c + d):
-        raise ValueError(f"{name} must be a finite quaternion [x, y, z, w], got {x!r}")
-    return float(a), float(b), float(c), float(d)
+        raise ValueError(f"{name} must be a finite {what}, got {x!r}") from None
+    if a.shape != (n,) or not all(map(math.isfinite, a.tolist())):
+        raise ValueError(f"{name} must be a finite {what}, got {x!r}")
+    return a
+
+
+# --- compiled kernels ---------------------------------------------------------------------
+# The law runs at every control step for simulated days: as numpy on 3-vectors (about 1 us a
+# call) it cost tens of microseconds, as plain Python floats about 9 us; compiled it is well
+# under a microsecond. The kernels are unchecked (the public methods validate their inputs) and
+# write into arrays they are handed. awareness.onboard.flight_software fuses a copy of this law
+# into its control-step kernel (a numba kernel calling another module's kernels is not
+# re-cached when that module changes); tests/test_fsw_kernels.py pins the two together.
+
+
+@numba.njit(cache=True)
+def tracking_errors_kernel(q, w, q_ref, w_ref, wdot_ref, lam, out):
+    """Error coordinates of the law (module docstring) into ``out`` (5, 3): rows ``e``,
+    ``omega_e``, ``s``, ``omega_r``, ``omega_r_dot`` (body axes; rad, rad/s, rad/s^2).
+
+    ``q``, ``q_ref``: (4,) scalar-last ``q_i_b``; ``w``, ``w_ref``, ``wdot_ref``: (3,) body
+    rates [rad/s] and reference acceleration [rad/s^2] (reference body axes); ``lam`` [1/s].
+    Raises ValueError when the error quaternion has no direction (non-unit inputs)."""
+    x, y, z, w0 = q[0], q[1], q[2], q[3]
+    a, b, c, d = q_ref[0], q_ref[1], q_ref[2], q_ref[3]
+    w1, w2, w3 = w[0], w[1], w[2]
+    r1, r2, r3 = w_ref[0], w_ref[1], w_ref[2]
+    d1, d2, d3 = wdot_ref[0], wdot_ref[1], wdot_ref[2]
+    # q_e = conj(q_ref) (x) q  (Hamilton, scalar last), normalised with q_s >= 0.
+    pa, pb, pc, pd = -a, -b, -c, d
+    ex = pd * x + w0 * pa + pb * z - pc * y
+    ey = pd * y + w0 * pb + pc * x - pa * z
+    ez = pd * z + w0 * pc + pa * y - pb * x
+    es = pd * w0 - pa * x - pb * y - pc * z
+    n = math.sqrt(ex * ex + ey * ey + ez * ez + es * es)
+    if not n > 1e-12 or not math.isfinite(n):
+        raise ValueError("q_i_b and q_ref_i_b must be unit quaternions")
+    if es < 0.0:
+        n = -n
+    ex, ey, ez, es = ex / n, ey / n, ez / n, es / n
+    # Rotation vector e = log(q_e) (angle in [0, pi]).
+    sh = math.sqrt(ex * ex + ey * ey + ez * ez)
+    k = 2.0 if sh < 1e-12 else 2.0 * math.atan2(sh, es) / sh
+    e1, e2, e3 = k * ex, k * ey, k * ez
+    ang = sh * k
+    # R_e^T v (reference axes -> body axes) = v + 2 q_v x (q_v x v) - 2 q_s (q_v x v).
+    t1 = ey * r3 - ez * r2
+    t2 = ez * r1 - ex * r3
+    t3 = ex * r2 - ey * r1
+    wd1 = r1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
+    wd2 = r2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
+    wd3 = r3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
+    t1 = ey * d3 - ez * d2
+    t2 = ez * d1 - ex * d3
+    t3 = ex * d2 - ey * d1
+    a1 = d1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
+    a2 = d2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
+    a3 = d3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
+    we1, we2, we3 = w1 - wd1, w2 - wd2, w3 - wd3
+    # G(e) w_e = w_e + 1/2 e x w_e + c e x (e x w_e).
+    if ang < 1e-4:
+        cg = 1.0 / 12.0 + ang * ang / 720.0
+    else:
+        cg = 1.0 / (ang * ang) - (1.0 + math.cos(ang)) / (2.0 * ang * math.sin(ang))
+    c1 = e2 * we3 - e3 * we2
+    c2 = e3 * we1 - e1 * we3
+    c3 = e1 * we2 - e2 * we1
+    g1 = we1 + 0.5 * c1 + cg * (e2 * c3 - e3 * c2)
+    g2 = we2 + 0.5 * c2 + cg * (e3 * c1 - e1 * c3)
+    g3 = we3 + 0.5 * c3 + cg * (e1 * c2 - e2 * c1)
+    out[0, 0], out[0, 1], out[0, 2] = e1, e2, e3
+    out[1, 0], out[1, 1], out[1, 2] = we1, we2, we3
+    out[2, 0], out[2, 1], out[2, 2] = we1 + lam * e1, we2 + lam * e2, we3 + lam * e3
+    out[3, 0], out[3, 1], out[3, 2] = wd1 - lam * e1, wd2 - lam * e2, wd3 - lam * e3
+    out[4, 0] = a1 + (wd2 * w3 - wd3 * w2) - lam * g1
+    out[4, 1] = a2 + (wd3 * w1 - wd1 * w3) - lam * g2
+    out[4, 2] = a3 + (wd1 * w2 - wd2 * w1) - lam * g3
+
+
+@numba.njit(cache=True)
+def tracking_torque_kernel(q, w, h, q_ref, w_ref, wdot_ref, J, K, lam, u):
+    """Control torque of the law into ``u`` (3,) [N m, body axes]:
+    ``u = J omega_r_dot - (J omega + h) x omega_r - K s``.
+
+    Inputs as :func:`tracking_errors_kernel`, plus ``h`` (3,) the rotors' momentum with their
+    inertial axial rates [N m s] and ``J``, ``K`` (3, 3) [kg m^2, N m s]."""
+    err = np.empty((5, 3))
+    tracking_errors_kernel(q, w, q_ref, w_ref, wdot_ref, lam, err)
+    s1, s2, s3 = err[2, 0], err[2, 1], err[2, 2]
+    o1, o2, o3 = err[3, 0], err[3, 1], err[3, 2]
+    p1, p2, p3 = err[4, 0], err[4, 1], err[4, 2]
+    w1, w2, w3 = w[0], w[1], w[2]
+    H1 = J[0, 0] * w1 + J[0, 1] * w2 + J[0, 2] * w3 + h[0]
+    H2 = J[1, 0] * w1 + J[1, 1] * w2 + J[1, 2] * w3 + h[1]
+    H3 = J[2, 0] * w1 + J[2, 1] * w2 + J[2, 2] * w3 + h[2]
+    u[0] = (
+        J[0, 0] * p1 + J[0, 1] * p2 + J[0, 2] * p3 - (H2 * o3 - H3 * o2)
+        - (K[0, 0] * s1 + K[0, 1] * s2 + K[0, 2] * s3)
+    )  # fmt: skip
+    u[1] = (
+        J[1, 0] * p1 + J[1, 1] * p2 + J[1, 2] * p3 - (H3 * o1 - H1 * o3)
+        - (K[1, 0] * s1 + K[1, 1] * s2 + K[1, 2] * s3)
+    )  # fmt: skip
+    u[2] = (
+        J[2, 0] * p1 + J[2, 1] * p2 + J[2, 2] * p3 - (H1 * o2 - H2 * o1)
+        - (K[2, 0] * s1 + K[2, 1] * s2 + K[2, 2] * s3)
+    )  # fmt: skip
 
 
 def rotvec_kinematics_matrix(e: np.ndarray) -> np.ndarray:
@@ -159,7 +257,8 @@ class TrackingController:
     J_b: np.ndarray
     lambda_per_s: float = 0.05
     K_nms: np.ndarray = field(default=None)  # type: ignore[assignment]
-    _floats_cache: tuple = field(init=False, repr=False, compare=False)
+    _J_k: np.ndarray = field(init=False, repr=False, compare=False)
+    _K_k: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         J = _mat3("J_b", self.J_b)
@@ -170,11 +269,11 @@ class TrackingController:
         object.__setattr__(self, "J_b", J)
         object.__setattr__(self, "lambda_per_s", lam)
         object.__setattr__(self, "K_nms", _mat3("K_nms", K))
-        object.__setattr__(
-            self,
-            "_floats_cache",
-            (tuple(J.reshape(-1).tolist()), tuple(self.K_nms.reshape(-1).tolist())),
-        )
+        # Writable copies for the kernels: every kernel argument is a writable float64 array, so
+        # that each kernel has one signature (numba compiles read-only arrays apart, and a deep
+        # copy or a pickle of a read-only array, as a forked run or a worker has, is writable).
+        object.__setattr__(self, "_J_k", np.array(J))
+        object.__setattr__(self, "_K_k", np.array(self.K_nms))
 
     @classmethod
     def from_bandwidths(
@@ -202,78 +301,23 @@ class TrackingController:
         omega_ref_b: np.ndarray,
         omega_dot_ref_b: np.ndarray,
     ) -> TrackingErrors:
-        """Error coordinates, reference rate and its derivative (module docstring)."""
-        e, w_e, s, w_r, w_r_dot = self._core(
-            q_i_b, omega_b, q_ref_i_b, omega_ref_b, omega_dot_ref_b
-        )
-        return TrackingErrors(
-            np.array(e), np.array(w_e), np.array(s), np.array(w_r), np.array(w_r_dot)
-        )
+        """Error coordinates, reference rate and its derivative (module docstring).
 
-    def _core(self, q_i_b, omega_b, q_ref_i_b, omega_ref_b, omega_dot_ref_b):
-        """The law's kinematics in plain Python floats (tuples).
-
-        Written out rather than through numpy and sim.models.quaternion: on 3-vectors each numpy
-        call costs about 1 us and this runs at 10 Hz for simulated days; the tests pin it
-        against Q.error_rotvec, rotvec_kinematics_matrix and finite differences.
+        ``q_i_b``, ``q_ref_i_b``: scalar-last quaternions (normalised by the law); ``omega_b``
+        [rad/s] body axes; ``omega_ref_b`` [rad/s], ``omega_dot_ref_b`` [rad/s^2] in the
+        reference body axes. Results in body axes.
         """
-        x, y, z, w0 = _floats4("q_i_b", q_i_b)
-        a, b, c, d = _floats4("q_ref_i_b", q_ref_i_b)
-        w1, w2, w3 = _floats3("omega_b", omega_b)
-        r1, r2, r3 = _floats3("omega_ref_b", omega_ref_b)
-        d1, d2, d3 = _floats3("omega_dot_ref_b", omega_dot_ref_b)
-        # q_e = conj(q_ref) (x) q  (Hamilton, scalar last), normalised with q_s >= 0.
-        pa, pb, pc, pd = -a, -b, -c, d
-        ex = pd * x + w0 * pa + pb * z - pc * y
-        ey = pd * y + w0 * pb + pc * x - pa * z
-        ez = pd * z + w0 * pc + pa * y - pb * x
-        es = pd * w0 - pa * x - pb * y - pc * z
-        n = math.sqrt(ex * ex + ey * ey + ez * ez + es * es)
-        if not n > 1e-12 or not math.isfinite(n):
-            raise ValueError("q_i_b and q_ref_i_b must be unit quaternions")
-        if es < 0.0:
-            n = -n
-        ex, ey, ez, es = ex / n, ey / n, ez / n, es / n
-        # Rotation vector e = log(q_e) (angle in [0, pi]).
-        sh = math.sqrt(ex * ex + ey * ey + ez * ez)
-        k = 2.0 if sh < 1e-12 else 2.0 * math.atan2(sh, es) / sh
-        e1, e2, e3 = k * ex, k * ey, k * ez
-        ang = sh * k
-        # R_e^T v (reference axes -> body axes) = v + 2 q_v x (q_v x v) - 2 q_s (q_v x v).
-
-        def rt(v1, v2, v3):
-            t1 = ey * v3 - ez * v2
-            t2 = ez * v1 - ex * v3
-            t3 = ex * v2 - ey * v1
-            return (
-                v1 + 2.0 * ((ey * t3 - ez * t2) - es * t1),
-                v2 + 2.0 * ((ez * t1 - ex * t3) - es * t2),
-                v3 + 2.0 * ((ex * t2 - ey * t1) - es * t3),
-            )
-
-        wd1, wd2, wd3 = rt(r1, r2, r3)
-        a1, a2, a3 = rt(d1, d2, d3)
-        we1, we2, we3 = w1 - wd1, w2 - wd2, w3 - wd3
-        lam = self.lambda_per_s
-        # G(e) w_e = w_e + 1/2 e x w_e + c e x (e x w_e).
-        if ang < 1e-4:
-            cg = 1.0 / 12.0 + ang * ang / 720.0
-        else:
-            cg = 1.0 / (ang * ang) - (1.0 + math.cos(ang)) / (2.0 * ang * math.sin(ang))
-        c1 = e2 * we3 - e3 * we2
-        c2 = e3 * we1 - e1 * we3
-        c3 = e1 * we2 - e2 * we1
-        g1 = we1 + 0.5 * c1 + cg * (e2 * c3 - e3 * c2)
-        g2 = we2 + 0.5 * c2 + cg * (e3 * c1 - e1 * c3)
-        g3 = we3 + 0.5 * c3 + cg * (e1 * c2 - e2 * c1)
-        w_r = (wd1 - lam * e1, wd2 - lam * e2, wd3 - lam * e3)
-        w_r_dot = (
-            a1 + (wd2 * w3 - wd3 * w2) - lam * g1,
-            a2 + (wd3 * w1 - wd1 * w3) - lam * g2,
-            a3 + (wd1 * w2 - wd2 * w1) - lam * g3,
+        out = np.empty((5, 3))
+        tracking_errors_kernel(
+            _vec("q_i_b", q_i_b, 4, _QUAT),
+            _vec("omega_b", omega_b, 3, _V3),
+            _vec("q_ref_i_b", q_ref_i_b, 4, _QUAT),
+            _vec("omega_ref_b", omega_ref_b, 3, _V3),
+            _vec("omega_dot_ref_b", omega_dot_ref_b, 3, _V3),
+            self.lambda_per_s,
+            out,
         )
-        s = (we1 + lam * e1, we2 + lam * e2, we3 + lam * e3)
-        return (e1, e2, e3), (we1, we2, we3), s, w_r, w_r_dot
+        return TrackingErrors(out[0], out[1], out[2], out[3], out[4])
 
     def torque(
         self,
@@ -287,37 +331,27 @@ class TrackingController:
         """Desired body control torque ``u_b`` [N m] (``u_att`` of eq:att-dynamics-lf).
 
         ``q_i_b``, ``omega_b``: estimated attitude and body rate. ``h_b``: rotor momentum with
-        inertial axial rates (``H = J omega + h``). Reference in the reference body axes (as
-        :meth:`awareness.onboard.guidance.EigenAxisSlew.reference` returns it).
+        inertial axial rates (``H = J omega + h``) [N m s], body axes. Reference in the
+        reference body axes (as :meth:`awareness.onboard.guidance.EigenAxisSlew.reference`
+        returns it).
         """
-        _, _, (s1, s2, s3), (o1, o2, o3), (p1, p2, p3) = self._core(
-            q_i_b, omega_b, q_ref_i_b, omega_ref_b, omega_dot_ref_b
+        q = _vec("q_i_b", q_i_b, 4, _QUAT)
+        w = _vec("omega_b", omega_b, 3, _V3)
+        q_ref = _vec("q_ref_i_b", q_ref_i_b, 4, _QUAT)
+        w_ref = _vec("omega_ref_b", omega_ref_b, 3, _V3)
+        wdot_ref = _vec("omega_dot_ref_b", omega_dot_ref_b, 3, _V3)
+        h = _vec("h_b", h_b, 3, _V3)
+        u = np.empty(3)
+        tracking_torque_kernel(
+            q, w, h, q_ref, w_ref, wdot_ref, self._J_k, self._K_k, self.lambda_per_s, u
         )
-        h1, h2, h3 = _floats3("h_b", h_b)
-        w1, w2, w3 = _floats3("omega_b", omega_b)
-        J = self._J_t
-        K = self._K_t
-        H1 = J[0] * w1 + J[1] * w2 + J[2] * w3 + h1
-        H2 = J[3] * w1 + J[4] * w2 + J[5] * w3 + h2
-        H3 = J[6] * w1 + J[7] * w2 + J[8] * w3 + h3
-        return np.array(
-            (
-                J[0] * p1 + J[1] * p2 + J[2] * p3 - (H2 * o3 - H3 * o2)
-                - (K[0] * s1 + K[1] * s2 + K[2] * s3),
-                J[3] * p1 + J[4] * p2 + J[5] * p3 - (H3 * o1 - H1 * o3)
-                - (K[3] * s1 + K[4] * s2 + K[5] * s3),
-                J[6] * p1 + J[7] * p2 + J[8] * p3 - (H1 * o2 - H2 * o1)
-                - (K[6] * s1 + K[7] * s2 + K[8] * s3),
-            )
-        )  # fmt: skip
-
-    @property
-    def _J_t(self) -> tuple:
-        return self._floats_cache[0]
-
-    @property
-    def _K_t(self) -> tuple:
-        return self._floats_cache[1]
+        return u
 
 
-__all__ = ["TrackingController", "TrackingErrors", "rotvec_kinematics_matrix"]
+__all__ = [
+    "TrackingController",
+    "TrackingErrors",
+    "rotvec_kinematics_matrix",
+    "tracking_errors_kernel",
+    "tracking_torque_kernel",
+]

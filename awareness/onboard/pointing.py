@@ -39,6 +39,7 @@ import functools
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.optimize import minimize
 
@@ -83,6 +84,39 @@ def _wing_parts(arrays: SolarArrays) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return parts
 
 
+@functools.lru_cache(maxsize=16)  # as _wing_parts: fixed geometry, hashed by identity
+def wing_kernel_args(arrays: SolarArrays) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """What :func:`best_wing_angle_kernel` reads, made once per ``arrays``: ``A``, ``B`` (J, 3)
+    of :func:`_wing_parts`, the weights ``w = a_j e_j p_j`` of the gimballed wings (J,) [m^2]
+    (0 for fixed arrays) and the degeneracy threshold ``1e-12 max(1, sum w)``. Writable copies
+    (the kernels' one signature; see awareness.onboard.control): do not write to them."""
+    A, B, _ = _wing_parts(arrays)
+    w = np.array(arrays.aep_m2 * arrays.gimballed, dtype=float)
+    return np.array(A), np.array(B), w, 1e-12 * max(1.0, float(np.sum(w)))
+
+
+# Compiled because the wings are commanded at every control step (as numpy on 3-vectors this
+# cost about 15 us a call). Unchecked: best_wing_angle_rad validates. The flight software's
+# control-step kernel has a copy (a numba kernel calling another module's kernels is not
+# re-cached when that module changes); tests/test_fsw_kernels.py pins both to the numpy form.
+@numba.njit(cache=True)
+def best_wing_angle_kernel(A, B, w, tol, u_sun_b):
+    """:func:`best_wing_angle_rad` for the :func:`wing_kernel_args` of the arrays and a finite
+    Sun direction ``u_sun_b`` (3,) in body axes (normalised here); NaN when it is zero."""
+    n = math.sqrt(u_sun_b[0] * u_sun_b[0] + u_sun_b[1] * u_sun_b[1] + u_sun_b[2] * u_sun_b[2])
+    if not n > 0.0 or not math.isfinite(n):
+        return math.nan
+    u0, u1, u2 = u_sun_b[0] / n, u_sun_b[1] / n, u_sun_b[2] / n
+    a = 0.0
+    b = 0.0
+    for j in range(w.shape[0]):  # w @ (A @ u), w @ (B @ u)
+        a += w[j] * (A[j, 0] * u0 + A[j, 1] * u1 + A[j, 2] * u2)
+        b += w[j] * (B[j, 0] * u0 + B[j, 1] * u1 + B[j, 2] * u2)
+    if math.hypot(a, b) <= tol:
+        return 0.0
+    return math.atan2(b, a)
+
+
 def best_wing_angle_rad(arrays: SolarArrays, u_sun_b: np.ndarray) -> float:
     """Gimbal angle [rad] in (-pi, pi] maximising the wings' LF power (closed form, atan2).
 
@@ -91,14 +125,11 @@ def best_wing_angle_rad(arrays: SolarArrays, u_sun_b: np.ndarray) -> float:
     """
     if not isinstance(arrays, SolarArrays):
         raise ValueError("arrays must be a sim.models.power.SolarArrays")
-    u = _unit3("u_sun_b", u_sun_b)
-    A, B, _ = _wing_parts(arrays)
-    w = arrays.aep_m2 * arrays.gimballed
-    a = float(w @ (A @ u))
-    b = float(w @ (B @ u))
-    if math.hypot(a, b) <= 1e-12 * max(1.0, float(np.sum(w))):
-        return 0.0
-    return math.atan2(b, a)
+    A, B, w, tol = wing_kernel_args(arrays)
+    g = best_wing_angle_kernel(A, B, w, tol, np.array(_v3("u_sun_b", u_sun_b)))
+    if math.isnan(g):
+        raise ValueError(f"u_sun_b must be non-zero, got {u_sun_b!r}")
+    return g
 
 
 def power_with_best_wings_w(
@@ -118,7 +149,13 @@ def power_with_best_wings_w(
         raise ValueError(f"u_sun_b must be finite with shape (N, 3) or (3,), got {U.shape}")
     if np.any(np.abs(np.linalg.norm(U, axis=1) - 1.0) > 1e-6):
         raise ValueError("u_sun_b rows must be unit vectors")
-    H = _irradiance(irradiance_w_m2)
+    p, ang = _power_best_wings(arrays, U, _irradiance(irradiance_w_m2))
+    return (p[0], ang[0]) if single else (p, ang)
+
+
+def _power_best_wings(arrays: SolarArrays, U: np.ndarray, H: float):
+    """:func:`power_with_best_wings_w` for checked unit rows ``U`` (N, 3) and irradiance ``H``
+    [W/m^2] (the callers here have checked them: the checks cost more than the arithmetic)."""
     A, B, C = _wing_parts(arrays)
     ua, ub, uc = U @ A.T, U @ B.T, U @ C.T  # (N, J)
     w = arrays.aep_m2
@@ -127,7 +164,7 @@ def power_with_best_wings_w(
     ang = np.where(np.hypot(sa, sb) > 1e-12, np.arctan2(sb, sa), 0.0)
     cos = np.cos(ang)[:, None] * ua + np.sin(ang)[:, None] * ub + uc
     p = H * (np.maximum(cos, 0.0) @ w)
-    return (p[0], ang[0]) if single else (p, ang)
+    return p, ang
 
 
 def _fibonacci_sphere(n: int) -> np.ndarray:
@@ -200,8 +237,13 @@ def target_pointing_attitude(
     # Rolling the body by +r about bs turns body-frame vectors by -r about bs (Rodrigues).
     c, s = np.cos(rolls)[:, None], np.sin(rolls)[:, None]
     par = bs * float(bs @ u0_b)
-    U = c * (u0_b - par) - s * np.cross(bs, u0_b)[None, :] + par
-    p, _ = power_with_best_wings_w(arrays, U / np.linalg.norm(U, axis=1)[:, None], 1.0)
+    (b0, b1, b2), (v0, v1, v2) = bs.tolist(), u0_b.tolist()
+    bxu = np.array([b1 * v2 - b2 * v1, b2 * v0 - b0 * v2, b0 * v1 - b1 * v0])  # np.cross's
+    U = c * (u0_b - par) - s * bxu[None, :] + par
+    if not isinstance(arrays, SolarArrays):
+        raise ValueError("arrays must be a sim.models.power.SolarArrays")
+    # The rows are unit by construction (checked by power_with_best_wings_w before: 20 us).
+    p, _ = _power_best_wings(arrays, U / np.linalg.norm(U, axis=1)[:, None], 1.0)
     r = float(rolls[int(np.argmax(p))])
     return Q.normalize(Q.multiply(q0, Q.from_rotvec(r * bs)))
 
