@@ -85,6 +85,7 @@ class Run:
     _stride: int = 1
     _history: AttitudeHistory | None = None
     _fast: list = field(default_factory=list)
+    _slow: list = field(default_factory=list)
 
     def columns(self) -> list:
         """The record's columns: the World's truth and commands, and the onboard's."""
@@ -116,8 +117,10 @@ class Run:
                 if not sensor.attitude_only:
                     self._stride = math.gcd(self._stride, k)
             self._history = AttitudeHistory(self._stride)
-            # The only sensors that can be due between stretches' ends.
+            # The only sensors that can be due between stretches' ends: sampled from the
+            # history, the stretch's last tick included; the others at the stretch's end.
             self._fast = [(k, x) for k, x in self.sensors.schedule if k % self._stride]
+            self._slow = [(k, x) for k, x in self.sensors.schedule if not k % self._stride]
         if onboard is not None:
             for c in onboard.step(world.t_s, []):
                 world.apply(c)
@@ -148,19 +151,18 @@ class Run:
                 world.advance(n, hist)
                 # Reports as MeasurementBlocks where a sensor gives many at once (no Python
                 # object per report unless someone reads it: sim.models.interfaces).
-                samples = (
-                    suite.history_items(
+                if n > 1:
+                    samples = suite.history_items(
                         world.state,
                         hist.q_i_b,
                         hist.omega_b,
                         clock.t0_s,
-                        range(now + 1, now + n),
+                        range(now + 1, now + n + 1),
                         self._fast,
+                        self._slow,
                     )
-                    if n > 1
-                    else []
-                )
-                samples += suite.sample_items(world.state, world.t_s)
+                else:
+                    samples = suite.sample_items(world.state, world.t_s)
                 now += n
             for x in samples:
                 if type(x) is MeasurementBlock:

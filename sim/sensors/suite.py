@@ -188,11 +188,18 @@ class SensorSuite:
         t0_s: float,
         ticks: range,
         only: list[tuple[int, Sensor]],
-    ) -> list[MeasurementBlock]:
+        at_end: list[tuple[int, Sensor]] = (),
+    ) -> list[Measurement | MeasurementBlock]:
         """:meth:`sample_history` as MeasurementBlocks, sensor by sensor (not in tick order:
-        what the runner hands on, without a Python object per report)."""
+        what the runner hands on, without a Python object per report); ``q_rows`` and
+        ``omega_rows`` may hold the stretch's last tick too (the world as it is now). With
+        ``at_end``: those sensors sampled at the last tick of ``ticks`` (if due), as
+        :meth:`sample_items` would (the sensors that read more than the attitude)."""
         per_sensor = self._history(state, q_rows, omega_rows, t0_s, ticks, only, blocks=True)
-        return [b for got in per_sensor for b in got]
+        out = [b for got in per_sensor for b in got]
+        if at_end:
+            out += self._due(state, t0_s + ticks[-1] * self.attitude_dt_s, ticks[-1], at_end)
+        return out
 
     def _history(self, state, q_rows, omega_rows, t0_s, ticks, only, blocks: bool) -> list:
         dt = self.attitude_dt_s
@@ -246,8 +253,12 @@ class SensorSuite:
                 return []
             raise ValueError(f"t_s={t_s!r} is earlier than the last sampled tick")
         self._last_tick = n
+        return self._due(state, t_s, n, self._every if only is None else only)
+
+    @staticmethod
+    def _due(state: Any, t_s: float, n: int, sensors) -> list[Measurement | MeasurementBlock]:
         out: list[Measurement | MeasurementBlock] = []
-        for k, sensor in self._every if only is None else only:
+        for k, sensor in sensors:
             if n % k == 0:
                 if isinstance(sensor, ScalarGroup):
                     out.append(sensor.sample_block(state, t_s))
