@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 
 from sim.inputs import DeclaredInputs
@@ -117,6 +118,39 @@ class TickView:
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._state, name)
+
+
+@numba.njit(cache=True)
+def _finish_rows_kernel(
+    x, noise, unif, te, sf, bias, add_bias, drift, drift_t0, add_drift, spike_p, spike_mag, lsb,
+    lo, hi, clip, out
+):  # fmt: skip
+    """The generic pipeline (module doc) over rows of a vector sensor, element by element: the
+    IEEE operations of Sensor._finish in its order, so the same bits as sample by sample.
+    ``te``: each row's seconds since the start of the run; result in ``out``."""
+    k, n = x.shape
+    for i in range(k):
+        drifting = add_drift and te[i] >= drift_t0
+        spiking = unif[i, 1] < spike_p
+        for c in range(n):
+            v = x[i, c]
+            if sf != 1.0:
+                v = v * sf
+            if add_bias:
+                v = v + bias[c]
+            if drifting:
+                v = v + drift[c] * (te[i] - drift_t0)
+            v = v + noise[i, c]
+            if spiking:
+                v = v + spike_mag[c] * (-1.0 if unif[i, 2 + c] < 0.5 else 1.0)
+            if lsb > 0.0:
+                v = np.rint(v / lsb) * lsb
+            if clip:  # np.minimum(np.maximum(v, lo), hi), NaN kept
+                if v < lo[c]:
+                    v = lo[c]
+                if v > hi[c]:
+                    v = hi[c]
+            out[i, c] = v
 
 
 def block_of(ms: list[Measurement]) -> MeasurementBlock:
@@ -216,6 +250,7 @@ class Sensor:
         self._lsb = float(lsb)
         self._last_value: np.ndarray | None = None
         self._last_t: float | None = None
+        self._rows_params: tuple | None = None  # _finish_rows's inputs, by inputs.version
         self.n_samples = 0  # due samples taken (rows of draws used)
 
     # --- to implement ----------------------------------------------------------------------
@@ -319,30 +354,36 @@ class Sensor:
     ) -> np.ndarray:
         """:meth:`_finish` over rows (samples) of a vector sensor with no stuck input, up to the
         output map (the caller applies :meth:`_output` and keeps the last value): the same
-        elementwise arithmetic, so the same bits, row by row."""
-        sf = v["scale_factor"]
-        if sf != 1.0:
-            x = x * sf
-        b = v["bias"]
-        if b is not self._zero_bias:
-            x = x + b
-        t0 = v["drift_start_s"]
-        dr = v["drift_rate"]
-        if dr is not self._zero_drift:
-            te = times - self.t0_s
-            on = te >= t0
-            if on.any():
-                x = x.copy()
-                x[on] = x[on] + dr * (te[on] - t0)[:, None]
-        x = x + noise
-        spike = unif[:, 1] < v["spike_prob"]
-        if spike.any():
-            x[spike] = x[spike] + v["spike_magnitude"] * np.where(unif[spike, 2:] < 0.5, -1.0, 1.0)
-        if self._lsb > 0.0:
-            x = np.round(x / self._lsb) * self._lsb
-        if self._lo is not None:
-            x = np.minimum(np.maximum(x, self._lo), self._hi)
-        return x
+        elementwise arithmetic in one compiled pass (_finish_rows_kernel), so the same bits,
+        row by row. ``times``: the rows' times [s TDB]."""
+        p = self._rows_params
+        if p is None or p[0] != self.inputs.version:
+            p = self._rows_params = (self.inputs.version, *self._finish_params(v))
+        out = np.empty_like(x)
+        _finish_rows_kernel(x, noise, unif, times - self.t0_s, *p[1:], out)
+        return out
+
+    def _finish_params(self, v: dict) -> tuple:
+        """The fault inputs as _finish_rows_kernel reads them (rebuilt when one changes)."""
+        n = self.size
+        vec = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (n,)))  # noqa: E731
+        b, dr = v["bias"], v["drift_rate"]
+        lo = -math.inf if self._lo is None else self._lo
+        hi = math.inf if self._hi is None else self._hi
+        return (
+            float(v["scale_factor"]),
+            vec(b),
+            b is not self._zero_bias,  # the nominal object: no add (as _finish: -0.0 kept)
+            vec(dr),
+            float(v["drift_start_s"]),
+            dr is not self._zero_drift,
+            float(v["spike_prob"]),
+            vec(v["spike_magnitude"]),
+            self._lsb,
+            vec(lo),
+            vec(hi),
+            self._lo is not None,
+        )
 
     def _finish(self, x: Any, noise: Any, unif: np.ndarray, t_s: float, v: dict) -> np.ndarray:
         if self.size == 1:
