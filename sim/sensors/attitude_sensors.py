@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 
 from sim.models import quaternion as Q
@@ -212,24 +213,38 @@ class Gyro(Sensor):
             return None
         normals, unif = self._draws.take(k)
         self.n_samples += k
-        last = self._last_t
-        gaps = np.empty(k)
-        prev = last
-        for j, t in enumerate(times):
-            gaps[j] = 1 if prev is None else max(1, round((t - prev) / self.period_s))
-            prev = t
+        t = np.array(times)
+        last = math.nan if self._last_t is None else self._last_t
         self._last_t = times[-1]
         ns = float(v["noise_scale"])
-        steps = (ns * self._sig_u) * np.sqrt(gaps * self.period_s)
-        walk = np.cumsum(np.vstack([self._b[None, :], steps[:, None] * normals[:, 3:]]), axis=0)
-        b_old, b_new = walk[:-1], walk[1:]
-        self._b = b_new[-1].copy()
-        noise = 0.5 * (b_new + b_old) + (ns * self._sig_white) * normals[:, :3]
-        t = np.array(times)
+        noise = np.empty((k, 3))
+        b = self._b.copy()  # the walk's end, written by the kernel
+        _gyro_noise_kernel(
+            t, last, self.period_s, ns * self._sig_u, ns * self._sig_white, normals, b, noise
+        )
+        self._b = b
         values = self._finish_rows(np.array(omega_rows, dtype=float), noise, unif, t, v)
         values.setflags(write=False)  # the reports are views of it
         self._last_value = values[-1]
         return values, True, unif[:, 0] >= v["dropout_prob"]
+
+
+@numba.njit(cache=True)
+def _gyro_noise_kernel(t, last_t, period_s, sig_u, sig_white, normals, b, noise):
+    """The gyro's noise over consecutive samples at ``t`` (Gyro._truth sample by sample, the
+    same IEEE operations): the bias random walk over each gap (in whole periods since the last
+    sample, 1 for the first: ``last_t`` NaN), its mean over the step plus white noise.
+    ``sig_u``, ``sig_white``: the sigmas times the noise scale; ``b`` (3,): the bias, walked in
+    place; result in ``noise`` (k, 3)."""
+    prev = last_t
+    for j in range(t.shape[0]):
+        gap = 1.0 if math.isnan(prev) else max(1.0, np.rint((t[j] - prev) / period_s))
+        prev = t[j]
+        step = sig_u * math.sqrt(gap * period_s)
+        for c in range(3):
+            b_old = b[c]
+            b[c] = b_old + step * normals[j, 3 + c]
+            noise[j, c] = 0.5 * (b[c] + b_old) + sig_white * normals[j, c]
 
 
 class _Attitude:
