@@ -162,6 +162,12 @@ class Reports(Sequence):
     def __getitem__(self, i):
         return list(self)[i]
 
+    @property
+    def parts(self) -> Sequence:
+        """The Measurements and MeasurementBlocks as handed over (a reader that can use a
+        block's columns skips making a Measurement of each row)."""
+        return self._items
+
 
 @dataclass(frozen=True, slots=True)
 class Command:

@@ -35,7 +35,7 @@ from awareness.onboard.estimation.core import Innovation, time_key
 from awareness.onboard.knowledge import InitialKnowledge, Knowledge
 from sim.models import quaternion as Q
 from sim.models.constants import GM_SUN_M3_S2
-from sim.models.interfaces import Command, Measurement
+from sim.models.interfaces import Command, Measurement, MeasurementBlock
 
 __all__ = ["EstimatedKnowledge", "estimated_knowledge"]
 
@@ -114,7 +114,8 @@ class EstimatedKnowledge:
     ) -> Knowledge:
         self._book_commands(t_s, last_commands)
         gyro: list[Measurement] = []  # gathered, to propagate in one block
-        for m in sorted(map(self._current_from_its_start, measurements), key=_order_key):
+        wanted = map(self._current_from_its_start, self._wanted(measurements))
+        for m in sorted(wanted, key=_order_key):
             group = _sensor_group(m.sensor_id)
             if group == "gyro":
                 gyro.append(m)
@@ -144,6 +145,40 @@ class EstimatedKnowledge:
         return self._knowledge(t_s)
 
     # --- pieces ---------------------------------------------------------------------------
+
+    def _wanted(self, measurements) -> list[Measurement]:
+        """The measurements this step can use, in the order given: a MeasurementBlock's rows
+        (sim.models.interfaces.Reports) are read from its columns, and a Measurement is made
+        only of a row that feeds something. Left out: sensors no filter reads, and the star
+        tracker and sun sensor samples that :meth:`_due` would not use (its rule run here on a
+        copy of its state: a row it refuses never changes that state, so leaving it out
+        changes no decision)."""
+        parts = getattr(measurements, "parts", None)
+        if parts is None:
+            return list(measurements)
+        out: list[Measurement] = []
+        next_use = dict(self._next_use)
+        for x in parts:
+            if type(x) is not MeasurementBlock:
+                out.append(x)
+                continue
+            ids, t_s = x.sensor_ids, x.t_s
+            for i, sid in enumerate(ids):
+                group = _sensor_group(sid)
+                if group == "other":
+                    continue
+                if group in ("star_tracker", "sun_sensor"):
+                    t = float(t_s[i])
+                    if t < next_use.get(sid, -math.inf):
+                        continue
+                    if x.valid[i] and math.isfinite(t) and np.isfinite(np.sum(x.values[i])):
+                        next_use[sid] = t + self._update_period(group) - 1e-9
+                out.append(x[i])
+        return out
+
+    def _update_period(self, group: str) -> float:
+        e = self.estimation
+        return e.star_tracker_update_s if group == "star_tracker" else e.sun_sensor_update_s
 
     def _book_commands(self, t_s: float, commands: Sequence[Command]) -> None:
         """The SEP throttle commanded at the last step acts from its command's time (the World
@@ -206,12 +241,7 @@ class EstimatedKnowledge:
         if t < self._next_use.get(m.sensor_id, -math.inf):
             return False
         if m.valid and math.isfinite(t) and np.isfinite(np.sum(m.value)):
-            period = (
-                self.estimation.star_tracker_update_s
-                if group == "star_tracker"
-                else self.estimation.sun_sensor_update_s
-            )
-            self._next_use[m.sensor_id] = t + period - 1e-9
+            self._next_use[m.sensor_id] = t + self._update_period(group) - 1e-9
         return True
 
     def _flush_gyro(self, rows: list[Measurement]) -> None:
