@@ -705,3 +705,29 @@ def test_malformed_housekeeping_readings_are_ignored_not_fatal():
     k2 = ek.update(T0 + 2.0, bad, [])
     np.testing.assert_array_equal(k2.wheel_speeds_rad_s, k1.wheel_speeds_rad_s)
     assert k2.data_stored_bytes == k1.data_stored_bytes
+
+
+def test_reading_blocks_by_their_columns_changes_no_decision(monkeypatch):
+    """EstimatedKnowledge._wanted leaves out the block rows no filter would use; with star
+    tracker and sun sensor faults (invalid and non-finite samples, which must not use up a
+    decimation slot) the record and every innovation equal those of reading every row."""
+    from awareness.harness.runner import simulate
+    from faults import faults_from_tables
+
+    faults = faults_from_tables(
+        [
+            {"target": "star_tracker_1", "kind": "loss_of_track", "onset": 95.05, "duration": 30},
+            {"target": "star_tracker_1", "kind": "dropout", "onset": 200, "magnitude": 0.5},
+            {"target": "sun_sensor_px", "kind": "stuck", "onset": 150, "duration": 100},
+        ]
+    )
+    s = default_scenario()
+    fast = simulate(s, faults, seed=8, duration_s=420.0)
+    monkeypatch.setattr(EstimatedKnowledge, "_wanted", lambda self, ms: list(ms))
+    every = simulate(s, faults, seed=8, duration_s=420.0)
+    for k in fast.table:
+        np.testing.assert_array_equal(fast.table[k], every.table[k], err_msg=k)
+    for k in fast.innovations:
+        np.testing.assert_array_equal(fast.innovations[k], every.innovations[k], err_msg=k)
+    assert fast.onboard_summary["innovation_counts"] == every.onboard_summary["innovation_counts"]
+    assert fast.onboard_summary["innovation_counts"].get("star_tracker:invalid", 0) > 0
