@@ -87,10 +87,14 @@ class StarTracker(Sensor):
         Q.perturb_rows_kernel(self._q_true.reshape(1, 4), x.reshape(1, 3), out)
         return out[0]
 
-    def _row_view(self, q_i_b: np.ndarray, omega_b: np.ndarray, state: Any) -> Any:
-        return _Attitude(q_i_b, state)
-
-    def _rows(self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any):
+    def _rows(
+        self,
+        q_rows: np.ndarray,
+        omega_rows: np.ndarray,
+        times: list[float],
+        state: Any,
+        u_sun_rows: np.ndarray | None = None,
+    ):
         """:meth:`sample` at ``times`` with the attitudes ``q_rows`` (k, 4), scalar-last
         ``q_i_b`` (sim.models.quaternion), and the rest of ``state`` (the Sun direction) as
         now: the pipeline vectorised over the rows and the output quaternions in one compiled
@@ -111,10 +115,15 @@ class StarTracker(Sensor):
             self._set_mount(qnormalize(qmul(self._q_b_st, qexp(phi))))
         q_true = np.empty((k, 4))  # q_i_b (x) q_b_st, row by row
         Q.multiply_rows_kernel(q_rows, self._q_mount, q_true)
-        ux, uy, uz = np.asarray(state.u_sun_b, dtype=float).tolist()
         bx, by, bz = self._boresight_b.tolist()
-        blinded = ux * bx + uy * by + uz * bz >= self._cos_excl - 1e-12
-        valid = not (blinded or v["loss_of_track"])
+        if u_sun_rows is None:  # one Sun direction for all rows (as _truth, sample by sample)
+            ux, uy, uz = np.asarray(state.u_sun_b, dtype=float).tolist()
+            blinded = ux * bx + uy * by + uz * bz >= self._cos_excl - 1e-12
+            valid = not (blinded or v["loss_of_track"])
+        else:  # each row's (the same expression, row by row)
+            u = u_sun_rows
+            blinded = u[:, 0] * bx + u[:, 1] * by + u[:, 2] * bz >= self._cos_excl - 1e-12
+            valid = ~blinded & (not v["loss_of_track"])
         noise = (ns * self._sigma) * normals
         x = self._finish_rows(np.zeros((k, 3)), noise, unif, np.array(times), v)
         outs = np.empty((k, 4))
@@ -198,10 +207,14 @@ class Gyro(Sensor):
         noise = 0.5 * (b_new + b_old) + (ns * self._sig_white) * normals[:3]
         return w, noise, True
 
-    def _row_view(self, q_i_b: np.ndarray, omega_b: np.ndarray, state: Any) -> Any:
-        return _Rates(omega_b)
-
-    def _rows(self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any):
+    def _rows(
+        self,
+        q_rows: np.ndarray,
+        omega_rows: np.ndarray,
+        times: list[float],
+        state: Any,
+        u_sun_rows: np.ndarray | None = None,
+    ):
         """:meth:`sample` at ``times`` (consecutive due samples) with the body rates
         ``omega_rows`` (k, 3) [rad/s, body axes] (``q_rows`` and ``state`` unused), in one
         vectorised pass: the same draws, the same bias walk (a running sum, as the
@@ -245,28 +258,6 @@ def _gyro_noise_kernel(t, last_t, period_s, sig_u, sig_white, normals, b, noise)
             b_old = b[c]
             b[c] = b_old + step * normals[j, 3 + c]
             noise[j, c] = 0.5 * (b[c] + b_old) + sig_white * normals[j, c]
-
-
-class _Attitude:
-    """A state with the attitude of a past tick and the rest as now (the star tracker's)."""
-
-    __slots__ = ("_state", "q_i_b")
-
-    def __init__(self, q_i_b: np.ndarray, state: Any) -> None:
-        self.q_i_b = q_i_b
-        self._state = state
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._state, name)
-
-
-class _Rates:
-    """A state with only the body rate (what the gyro reads)."""
-
-    __slots__ = ("omega_b",)
-
-    def __init__(self, omega_b: np.ndarray) -> None:
-        self.omega_b = omega_b
 
 
 class SunSensor(Sensor):

@@ -106,15 +106,16 @@ class _Draws:
 
 class TickView:
     """The truth state at an earlier tick of a stretch, for the attitude-only sensors: its
-    attitude and body rate from the World's history, the rest (the Sun direction, updated only
-    at the power step) from the state."""
+    attitude and body rate from the World's history, and the Sun direction in body axes of its
+    power step (``u_sun_b``; None: the state's, as now); the rest from the state."""
 
-    __slots__ = ("_state", "omega_b", "q_i_b")
+    __slots__ = ("_state", "omega_b", "q_i_b", "u_sun_b")
 
-    def __init__(self, state: Any, q_i_b: Any, omega_b: Any) -> None:
+    def __init__(self, state: Any, q_i_b: Any, omega_b: Any, u_sun_b: Any = None) -> None:
         self._state = state
         self.q_i_b = q_i_b
         self.omega_b = omega_b
+        self.u_sun_b = state.u_sun_b if u_sun_b is None else u_sun_b
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._state, name)
@@ -299,54 +300,67 @@ class Sensor:
 
     # --- many due samples at once (the fast sensors over a stretch of ticks) ----------------
 
-    #: ``_rows(q_rows, omega_rows, times, state) -> (values (k, n), valid, keep (k,)) | None``:
-    #: a sensor that can sample rows at once defines it (None: not now, sample by sample);
-    #: ``_row_view(q_i_b, omega_b, state)``: the state a single sample of a row reads.
+    #: ``_rows(q_rows, omega_rows, times, state, u_sun_rows) -> (values (k, n), valid, keep)``
+    #: or None: a sensor that can sample rows at once defines it (None: not now, sample by
+    #: sample); ``valid``: a bool or one per row, ``keep`` (k,): reported (not dropped out).
     _rows = None
 
     def sample_rows(
-        self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
+        self,
+        q_rows: np.ndarray,
+        omega_rows: np.ndarray,
+        times: list[float],
+        state: Any,
+        u_sun_rows: np.ndarray | None = None,
     ) -> list[Measurement | None]:
         """:meth:`sample` at the consecutive due ``times`` of a stretch, with each tick's
-        attitude ``q_rows`` (k, 4) and body rate ``omega_rows`` (k, 3) and the rest of
-        ``state`` as now; None where a sample reports nothing."""
+        attitude ``q_rows`` (k, 4) and body rate ``omega_rows`` (k, 3), Sun direction in body
+        axes ``u_sun_rows`` (k, 3; None: the state's for all) and the rest of ``state`` as now;
+        None where a sample reports nothing."""
         rows = self._rows
-        got = None if rows is None else rows(q_rows, omega_rows, times, state)
+        got = None if rows is None else rows(q_rows, omega_rows, times, state, u_sun_rows)
         if got is None:
-            return self._rows_one_by_one(q_rows, omega_rows, times, state)
+            return self._rows_one_by_one(q_rows, omega_rows, times, state, u_sun_rows)
         values, valid, keep = got
+        valid = np.broadcast_to(valid, keep.shape).tolist()
         cov, lat, name = self._cov, self.latency_s, self.name
         return [
-            Measurement.trusted(t, name, values[j], cov, t + lat, valid) if keep[j] else None
+            Measurement.trusted(t, name, values[j], cov, t + lat, valid[j]) if keep[j] else None
             for j, t in enumerate(times)
         ]
 
     def sample_block(
-        self, q_rows: np.ndarray, omega_rows: np.ndarray, times: list[float], state: Any
+        self,
+        q_rows: np.ndarray,
+        omega_rows: np.ndarray,
+        times: list[float],
+        state: Any,
+        u_sun_rows: np.ndarray | None = None,
     ) -> MeasurementBlock:
         """:meth:`sample_rows` as one MeasurementBlock of the reports (no per-report objects)."""
         rows = self._rows
-        got = None if rows is None else rows(q_rows, omega_rows, times, state)
+        got = None if rows is None else rows(q_rows, omega_rows, times, state, u_sun_rows)
         if got is None:
-            ms = [m for m in self._rows_one_by_one(q_rows, omega_rows, times, state) if m]
-            return block_of(ms)
+            ms = self._rows_one_by_one(q_rows, omega_rows, times, state, u_sun_rows)
+            return block_of([m for m in ms if m is not None])
         values, valid, keep = got
         t = np.asarray(times, dtype=float)
+        valid = np.broadcast_to(valid, keep.shape)
         if not keep.all():
-            t, values = t[keep], values[keep]
+            t, values, valid = t[keep], values[keep], valid[keep]
         n = len(t)
         return MeasurementBlock(
-            t, (self.name,) * n, values, (self._cov,) * n, t + self.latency_s, np.full(n, valid)
+            t, (self.name,) * n, values, (self._cov,) * n, t + self.latency_s, valid
         )
 
-    def _row_view(self, q_i_b: np.ndarray, omega_b: np.ndarray, state: Any) -> Any:
-        return TickView(state, q_i_b, omega_b)
-
-    def _rows_one_by_one(self, q_rows, omega_rows, times, state) -> list[Measurement | None]:
-        view = self._row_view
+    def _rows_one_by_one(
+        self, q_rows, omega_rows, times, state, u_sun_rows=None
+    ) -> list[Measurement | None]:
+        if u_sun_rows is None:
+            u_sun_rows = [None] * len(times)
         return [
-            self.sample(view(q, w, state), t)
-            for q, w, t in zip(q_rows, omega_rows, times, strict=True)
+            self.sample(TickView(state, q, w, u), t)
+            for q, w, u, t in zip(q_rows, omega_rows, u_sun_rows, times, strict=True)
         ]
 
     def _finish_rows(
