@@ -68,6 +68,7 @@ class AttitudeHistory:
     def __init__(self, n_ticks: int) -> None:
         self.q_i_b = np.empty((n_ticks, 4))
         self.omega_b = np.empty((n_ticks, 3))
+        self.u_sun_b = np.empty((n_ticks, 3))  # the caller's (constant over a stretch)
 
 
 _NO_HISTORY = (np.empty((1, 4)), np.empty((1, 3)), -1)
@@ -270,15 +271,14 @@ class World:
         """Advance the world by one attitude tick."""
         self.advance(1)
 
-    def advance(self, n_ticks: int, history: AttitudeHistory | None = None) -> None:
+    def advance(self, n_ticks: int, history: AttitudeHistory | None = None, row: int = 0) -> None:
         """Advance the world by ``n_ticks`` attitude ticks: the same as that many :meth:`step`
         calls, with the ticks between slow updates (power, comms, orbit) and fault events run in
         one compiled loop (sim.models.attitude.propagate_kernel). Commands apply to all of them;
         the state read afterwards (sensors, the recorder) is the last tick's. With ``history``,
         each tick's attitude and body rate are kept in it (rows 0 .. n_ticks - 1), for the
-        sensors that sample faster than the caller looks."""
+        sensors that sample faster than the caller looks (from ``row`` on)."""
         left = int(n_ticks)
-        row = 0
         while left > 0:
             self._tick_events()
             m = min(left, self._ticks_to_next_event())

@@ -7,6 +7,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import pickle
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -346,3 +347,51 @@ def test_bad_estimation_figures_are_refused_naming_the_field(table, field):
 
     with pytest.raises(ScenarioError, match=field):
         simulate(with_overrides(default_scenario(), estimation=table), duration_s=10.0)
+
+
+def test_held_fast_sensor_rows_give_the_samples_of_every_stretch(monkeypatch):
+    """On perfect knowledge the runner holds the gyro's and star trackers' rows over stretches
+    up to a record step and samples them in one pass (Run._sample_held); with faults on both
+    (stuck, loss of track, dropout, a bias jump, spikes) the record, the measurement log and
+    the counts equal those of sampling at every stretch's end, as for a reader of measurements."""
+    from awareness.harness.knowledge import PerfectKnowledge
+
+    st, g = {"target": "star_tracker_1"}, {"target": "gyro"}
+    faults = faults_from_tables(
+        [
+            {**st, "kind": "stuck", "onset": 12.35, "duration": 7.0},
+            {**st, "kind": "loss_of_track", "onset": 25.05, "duration": 9.0},
+            {**st, "kind": "dropout", "onset": 40.0, "duration": 15.0, "magnitude": 0.5},
+            {**g, "kind": "gyro_bias_jump", "onset": 31.75, "magnitude": 1e-3},
+            {**g, "kind": "spikes", "onset": 47.0, "duration": 8.0, "magnitude": 0.2,
+             "probability": 0.3},
+        ]
+    )  # fmt: skip
+    held = _run(seed=5, faults=faults)
+    monkeypatch.setattr(PerfectKnowledge, "reads_measurements", True)
+    each = _run(seed=5, faults=faults)
+    assert held == each
+    assert held.measurement_counts["gyro"] == each.measurement_counts["gyro"] > 500
+
+
+def test_star_tracker_rows_with_their_own_sun_directions_equal_single_samples():
+    """The exclusion cone row by row: rows whose Sun direction lies inside it are invalid, as
+    each sample on its own with that row's Sun direction (sim.sensors.base.TickView)."""
+    from sim.sensors.attitude_sensors import StarTracker
+    from sim.sensors.base import TickView
+    from sim.sensors.config import StarTrackerConfig
+
+    cfg = StarTrackerConfig()
+    a, b = (StarTracker("st", cfg, np.random.default_rng(3)) for _ in range(2))
+    k = 12
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (k, 1))
+    w = np.zeros((k, 3))
+    bore = a.boresight_b
+    u = np.array([bore if j % 3 == 0 else -bore for j in range(k)])  # Sun in the cone, or not
+    state = SimpleNamespace(u_sun_b=-bore, q_i_b=q[0], omega_b=w[0])
+    times = [0.1 * j for j in range(k)]
+    rows = a.sample_rows(q, w, times, state, u)
+    single = [b.sample(TickView(state, q[j], w[j], u[j]), times[j]) for j in range(k)]
+    assert [m.valid for m in rows] == [m.valid for m in single] == [j % 3 != 0 for j in range(k)]
+    for x, y in zip(rows, single, strict=True):
+        assert x.value.tobytes() == y.value.tobytes()

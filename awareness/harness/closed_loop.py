@@ -62,6 +62,9 @@ class ClosedLoopOnboard:
             initial = uplinked_initial(world, world.scenario.estimation, rng)
             source = knowledge_factory(world.design, world.scenario, world.t0_s, initial)
         self.knowledge_label = getattr(source, "label", type(source).__name__)
+        #: False when the knowledge source reads no measurement (perfect knowledge): the
+        #: runner may then hand the fast sensors' samples over in larger batches.
+        self.reads_measurements = bool(getattr(source, "reads_measurements", True))
         self.fsw = FlightSoftware(fsw_config(world.scenario, world.design, world.t0_s), source)
         self.period_s = self.fsw.period_s
         self.estimated = knowledge_factory is not None

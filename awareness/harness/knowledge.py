@@ -24,6 +24,9 @@ class PerfectKnowledge:
     def __init__(self, world) -> None:
         self.world = world
 
+    #: It reads the truth, not the measurements (the runner batches them the more).
+    reads_measurements = False
+
     def update(self, t_s: float, measurements=(), last_commands=()) -> Knowledge:
         """The truth now (measurements and commands are not needed: it is perfect)."""
         return self.read()

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -81,13 +81,17 @@ class MeasurementLog:
 
 class MeasurementRecorder:
     """Collects measurements into a :class:`MeasurementLog` (amortised growth, no per-row
-    objects kept)."""
+    objects kept). The log is in a canonical order, whatever order the samples came in (the
+    runner batches some sensors' samples): by time of validity, and at one time in ``order``
+    (the suite's sensor order; sensors not in it after, by first appearance); ``sensor_ids``
+    lists the sensors that reported, in that order too."""
 
-    def __init__(self, width: int = 4) -> None:
+    def __init__(self, width: int = 4, order: Sequence[str] = ()) -> None:
         self._ids: dict[str, int] = {}
         self._rows: list[tuple[int, float, float, bool, int]] = []
         self._values: list[np.ndarray] = []
         self._width = width
+        self._order = {name: k for k, name in enumerate(order)}
 
     def append(self, m) -> None:
         k = self._ids.setdefault(m.sensor_id, len(self._ids))
@@ -98,18 +102,24 @@ class MeasurementRecorder:
 
     def log(self) -> MeasurementLog:
         n = len(self._rows)
+        first = list(self._ids)  # by first appearance
+        names = sorted(first, key=lambda s: (self._order.get(s, len(self._order)), first.index(s)))
+        remap = np.array([names.index(s) for s in first], dtype=np.int32)
+        cols = list(zip(*self._rows, strict=True)) if n else [(), (), (), (), ()]
+        sensor = remap[np.array(cols[0], dtype=np.int64)] if n else np.zeros(0, np.int32)
+        t_s = np.array(cols[1], dtype=float)
+        order = np.lexsort((sensor, t_s))  # by time, then sensor (stable)
         values = np.full((n, self._width), np.nan)
         for j, v in enumerate(self._values):
             values[j, : v.size] = v
-        cols = list(zip(*self._rows, strict=True)) if n else [(), (), (), (), ()]
         return MeasurementLog(
-            sensor_ids=tuple(self._ids),
-            sensor=np.array(cols[0], dtype=np.int32),
-            t_s=np.array(cols[1], dtype=float),
-            t_avail_s=np.array(cols[2], dtype=float),
-            valid=np.array(cols[3], dtype=bool),
-            values=values,
-            size=np.array(cols[4], dtype=np.int32),
+            sensor_ids=tuple(names),
+            sensor=sensor[order].astype(np.int32),
+            t_s=t_s[order],
+            t_avail_s=np.array(cols[2], dtype=float)[order],
+            valid=np.array(cols[3], dtype=bool)[order],
+            values=values[order],
+            size=np.array(cols[4], dtype=np.int32)[order],
         )
 
 

@@ -86,6 +86,10 @@ class Run:
     _history: AttitudeHistory | None = None
     _fast: list = field(default_factory=list)
     _slow: list = field(default_factory=list)
+    _defer: bool = False
+    _cap: int = 1
+    _rows: int = 0  # history rows held, from tick _row0_tick on
+    _row0_tick: int = 0
 
     def columns(self) -> list:
         """The record's columns: the World's truth and commands, and the onboard's."""
@@ -103,7 +107,7 @@ class Run:
         self._k_ctl = world.clock.every(onboard.period_s) if onboard is not None else 0
         self.recorder = Recorder(columns, n_ticks // self._k_rec + 2)
         if record_measurements and self.sensors is not None:
-            self.measurements = MeasurementRecorder()
+            self.measurements = MeasurementRecorder(order=list(self.sensors.components))
         # Ticks between the instants something looks at the world (a control step, a record
         # row, a sample of a sensor that reads more than the attitude) run in one compiled
         # stretch (World.advance); the attitude-only sensors (star trackers, gyro) due in
@@ -116,11 +120,20 @@ class Run:
             for k, sensor in self.sensors.schedule:
                 if not sensor.attitude_only:
                     self._stride = math.gcd(self._stride, k)
-            self._history = AttitudeHistory(self._stride)
             # The only sensors that can be due between stretches' ends: sampled from the
             # history, the stretch's last tick included; the others at the stretch's end.
             self._fast = [(k, x) for k, x in self.sensors.schedule if k % self._stride]
             self._slow = [(k, x) for k, x in self.sensors.schedule if not k % self._stride]
+            # Flight software that does not read measurements (perfect knowledge), or none:
+            # the fast sensors' rows are held over stretches up to a record step and sampled
+            # in one pass (the same samples, fewer calls).
+            self._defer = onboard is None or not getattr(onboard, "reads_measurements", True)
+            self._cap = self._stride
+            if self._defer:
+                self._cap = max(
+                    self._stride, min(self._k_rec, 10_000) // self._stride * self._stride
+                )
+            self._history = AttitudeHistory(self._cap)
         if onboard is not None:
             for c in onboard.step(world.t_s, []):
                 world.apply(c)
@@ -131,7 +144,6 @@ class Run:
         world, suite, onboard = self.world, self.sensors, self.onboard
         k_rec, k_ctl = self._k_rec, self._k_ctl
         keep_dt = self.scenario.steps.record_s - 0.5 * world.clock.dt_s
-        counts, meas, last_kept = self.counts, self.measurements, self._last_kept
         clock = world.clock
         while clock.tick < tick:
             now = clock.tick
@@ -143,50 +155,88 @@ class Run:
             else:
                 # A fault acts at the end of its tick, before that tick's samples: the ticks
                 # sampled from the history must come before it, so a stretch stops short of
-                # the fault's tick, which then runs alone.
+                # the fault's tick, which then runs alone, after the rows held are sampled.
                 j = world.ticks_to_fault_event()
                 if j is not None:
                     n = min(n, max(1, j - 1))
-                hist = self._history if n > 1 else None
-                world.advance(n, hist)
-                # Reports as MeasurementBlocks where a sensor gives many at once (no Python
-                # object per report unless someone reads it: sim.models.interfaces).
-                if n > 1:
-                    samples = suite.history_items(
-                        world.state,
-                        hist.q_i_b,
-                        hist.omega_b,
-                        clock.t0_s,
-                        range(now + 1, now + n + 1),
-                        self._fast,
-                        self._slow,
-                    )
+                if n == 1:
+                    samples = self._sample_held()
+                    world.advance(1)
+                    samples += suite.sample_items(world.state, world.t_s)
                 else:
-                    samples = suite.sample_items(world.state, world.t_s)
+                    samples = self._sample_held() if self._rows + n > self._cap else []
+                    self._hold(n)
+                    # Held rows are sampled when someone would see them: the flight software
+                    # (if it reads measurements), the record, the end of this call; then
+                    # the sensors that read more than the attitude, at the stretch's end.
+                    end = now + n
+                    if (
+                        (not self._defer and onboard is not None and end % k_ctl == 0)
+                        or end % k_rec == 0
+                        or end >= tick
+                    ):
+                        samples += self._sample_held()
+                    samples += suite.sample_due(world.state, world.t_s, self._slow)
                 now += n
-            for x in samples:
-                if type(x) is MeasurementBlock:
-                    for sid in x.sensor_ids:
-                        counts[sid] = counts.get(sid, 0) + 1
-                    if meas is not None:
-                        self._keep(x, meas, keep_dt)
-                else:
-                    sid = x.sensor_id
-                    counts[sid] = counts.get(sid, 0) + 1
-                    if meas is not None and x.t_s - last_kept.get(sid, -math.inf) >= keep_dt:
-                        meas.append(x)
-                        last_kept[sid] = x.t_s
-            if onboard is not None:
-                self.pending += samples
-                if now % k_ctl == 0:
-                    t = world.t_s
-                    ready, self.pending = _available(self.pending, t)
-                    for c in onboard.step(t, Reports(ready)):
-                        world.apply(c)
+            self._take(samples, keep_dt)
+            if onboard is not None and now % k_ctl == 0:
+                t = world.t_s
+                ready, self.pending = _available(self.pending, t)
+                for c in onboard.step(t, Reports(ready)):
+                    world.apply(c)
             if now % k_rec == 0:
                 self.recorder.append(world, onboard)
                 if bar is not None:
                     bar.update(k_rec)
+
+    def _hold(self, n: int) -> None:
+        """Advance the world ``n`` ticks, keeping each tick's attitude, body rate and Sun
+        direction in the history after the rows already held (the fast sensors sample them
+        later in one pass per sensor: :meth:`_sample_held`)."""
+        world, h, r = self.world, self._history, self._rows
+        if r == 0:
+            self._row0_tick = world.clock.tick + 1
+        world.advance(n, h, r)
+        # Constant over a stretch: the Sun direction is updated at the power step, which a
+        # stretch (a divisor of it) can only begin with.
+        h.u_sun_b[r : r + n] = world.state.u_sun_b
+        self._rows = r + n
+
+    def _sample_held(self) -> list:
+        """The fast sensors' samples of the held rows (MeasurementBlocks); none held after."""
+        r = self._rows
+        if r == 0:
+            return []
+        h, t0 = self._history, self._row0_tick
+        self._rows = 0
+        return self.sensors.history_items(
+            self.world.state,
+            h.q_i_b,
+            h.omega_b,
+            self.world.clock.t0_s,
+            range(t0, t0 + r),
+            self._fast,
+            u_sun_rows=h.u_sun_b,
+        )
+
+    def _take(self, samples, keep_dt: float) -> None:
+        """Count the samples, keep those the measurement record keeps, and queue them for the
+        flight software."""
+        counts, meas, last_kept = self.counts, self.measurements, self._last_kept
+        for x in samples:
+            if type(x) is MeasurementBlock:
+                for sid in x.sensor_ids:
+                    counts[sid] = counts.get(sid, 0) + 1
+                if meas is not None:
+                    self._keep(x, meas, keep_dt)
+            else:
+                sid = x.sensor_id
+                counts[sid] = counts.get(sid, 0) + 1
+                if meas is not None and x.t_s - last_kept.get(sid, -math.inf) >= keep_dt:
+                    meas.append(x)
+                    last_kept[sid] = x.t_s
+        if self.onboard is not None and samples:
+            self.pending += samples
 
     def _keep(self, block: MeasurementBlock, meas: MeasurementRecorder, keep_dt: float) -> None:
         """The rows of ``block`` the measurement record keeps (one a ``steps.record_s``)."""

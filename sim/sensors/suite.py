@@ -123,7 +123,8 @@ class SensorSuite:
             self._every.append((k, sensor))
         if grouped:
             self._every = _grouped(self._every)
-        self._last_tick: int | None = None
+        self._last_tick: int | None = None  # the last tick of sample_items or a history
+        self._last_due_tick: int | None = None  # ... of sample_items or sample_due
         if t0_s is not None:
             self._set_t0(float(t0_s))
 
@@ -189,31 +190,47 @@ class SensorSuite:
         ticks: range,
         only: list[tuple[int, Sensor]],
         at_end: list[tuple[int, Sensor]] = (),
+        u_sun_rows: Any = None,
     ) -> list[Measurement | MeasurementBlock]:
         """:meth:`sample_history` as MeasurementBlocks, sensor by sensor (not in tick order:
-        what the runner hands on, without a Python object per report); ``q_rows`` and
-        ``omega_rows`` may hold the stretch's last tick too (the world as it is now). With
-        ``at_end``: those sensors sampled at the last tick of ``ticks`` (if due), as
-        :meth:`sample_items` would (the sensors that read more than the attitude)."""
-        per_sensor = self._history(state, q_rows, omega_rows, t0_s, ticks, only, blocks=True)
+        what the runner hands on, without a Python object per report). Row ``j`` of
+        ``q_rows``, ``omega_rows`` and ``u_sun_rows`` (the Sun direction in body axes of the
+        row's power step; None: the state's for all) is tick ``ticks[j]``; the last may be the
+        world as it is now. ``at_end``: sensors sampled at the last tick of ``ticks`` (if due)
+        from ``state``, as :meth:`sample_items` would (the sensors that read more than the
+        attitude)."""
+        per_sensor = self._history(
+            state, q_rows, omega_rows, t0_s, ticks, only, blocks=True, u_sun_rows=u_sun_rows
+        )
         out = [b for got in per_sensor for b in got]
         if at_end:
             out += self._due(state, t0_s + ticks[-1] * self.attitude_dt_s, ticks[-1], at_end)
         return out
 
-    def _history(self, state, q_rows, omega_rows, t0_s, ticks, only, blocks: bool) -> list:
+    def _history(
+        self, state, q_rows, omega_rows, t0_s, ticks, only, blocks: bool, u_sun_rows=None
+    ) -> list:
         dt = self.attitude_dt_s
         times = [t0_s + n * dt for n in ticks]
         if self._last_tick is not None and ticks[0] <= self._last_tick:
             raise ValueError(f"tick {ticks[0]} is not after the last sampled tick")
         per_sensor: list = []
+        n_rows = len(ticks)
         for k, sensor in only:
-            due = [j for j, n in enumerate(ticks) if n % k == 0]
-            if not due:
-                continue
-            at = [times[j] for j in due]
+            if k == 1:  # every row: slices, no copies
+                due, at = range(n_rows), times
+                q, w = q_rows[:n_rows], omega_rows[:n_rows]
+                u = None if u_sun_rows is None else u_sun_rows[:n_rows]
+            else:
+                due = [j for j, n in enumerate(ticks) if n % k == 0]
+                if not due:
+                    continue
+                at = [times[j] for j in due]
+                q, w = q_rows[due], omega_rows[due]
+                u = None if u_sun_rows is None else u_sun_rows[due]
             if isinstance(sensor, ScalarGroup):
-                views = (TickView(state, q_rows[j], omega_rows[j]) for j in due)
+                us = [None] * len(due) if u is None else u
+                views = [TickView(state, a, b, c) for a, b, c in zip(q, w, us, strict=True)]
                 if blocks:
                     per_sensor.append(
                         [sensor.sample_block(v, t) for v, t in zip(views, at, strict=True)]
@@ -222,9 +239,9 @@ class SensorSuite:
                     ms = [sensor.sample(v, t) for v, t in zip(views, at, strict=True)]
                     per_sensor.append(dict(zip(due, ms, strict=True)))
             elif blocks:
-                per_sensor.append([sensor.sample_block(q_rows[due], omega_rows[due], at, state)])
+                per_sensor.append([sensor.sample_block(q, w, at, state, u)])
             else:
-                ms = sensor.sample_rows(q_rows[due], omega_rows[due], at, state)
+                ms = sensor.sample_rows(q, w, at, state, u)
                 per_sensor.append(dict(zip(due, ms, strict=True)))
         self._last_tick = ticks[-1]
         return per_sensor
@@ -252,8 +269,21 @@ class SensorSuite:
             if n == self._last_tick:
                 return []
             raise ValueError(f"t_s={t_s!r} is earlier than the last sampled tick")
-        self._last_tick = n
+        if self._last_due_tick is not None and n <= self._last_due_tick:
+            raise ValueError(f"t_s={t_s!r} is not after the last sampled tick")
+        self._last_tick = self._last_due_tick = n
         return self._due(state, t_s, n, self._every if only is None else only)
+
+    def sample_due(
+        self, state: Any, t_s: float, sensors: list[tuple[int, Sensor]]
+    ) -> list[Measurement | MeasurementBlock]:
+        """:meth:`sample_items` for ``sensors`` alone (those that read more than the attitude),
+        while the others' rows up to ``t_s`` may still be sampled later from a history."""
+        n = self.tick_of(t_s)
+        if self._last_due_tick is not None and n <= self._last_due_tick:
+            raise ValueError(f"t_s={t_s!r} is not after the last sampled tick")
+        self._last_due_tick = n
+        return self._due(state, t_s, n, sensors)
 
     @staticmethod
     def _due(state: Any, t_s: float, n: int, sensors) -> list[Measurement | MeasurementBlock]:
