@@ -215,7 +215,11 @@ class World:
         if t == "wheels":
             self.cmd_wheel_torques_nm = self._vector(v, len(self.cmd_wheel_torques_nm), t)
         elif t == "thrusters":
-            self.cmd_thruster_forces_n = self._vector(v, len(self.cmd_thruster_forces_n), t)
+            forces = self._vector(v, len(self.cmd_thruster_forces_n), t)
+            # The same command again (the flight software sends one every control step) keeps
+            # the held object, so that the thruster cache (keyed on it) stays valid.
+            if not np.array_equal(forces, self.cmd_thruster_forces_n):
+                self.cmd_thruster_forces_n = forces
         elif t == "sep":
             throttle = float(v.get("throttle", 0.0)) if isinstance(v, dict) else float(v)
             if not 0.0 <= throttle <= 1.0:
