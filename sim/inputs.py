@@ -12,6 +12,10 @@ from typing import Any
 
 import numpy as np
 
+#: Changes of any DeclaredInputs in this process (a cheap "has anything changed?" for readers
+#: that cache what they derive from many components' inputs; each keeps its own ``version``).
+CHANGES = [0]
+
 
 class DeclaredInputs:
     """A fixed set of named inputs with nominal values."""
@@ -37,12 +41,14 @@ class DeclaredInputs:
             )
         self._values[name] = value
         self.version += 1
+        CHANGES[0] += 1
 
     def reset(self, name: str | None = None) -> None:
         """Back to nominal (one input, or all)."""
         if name is None:
             self._values = dict(self._nominal)
             self.version += 1
+            CHANGES[0] += 1
         else:
             self.set(name, self._nominal[name])
 

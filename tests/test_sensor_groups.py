@@ -144,3 +144,16 @@ def test_reports_become_available_at_their_time_and_a_straddling_block_splits():
     ready, later = _available([_block([0.0, 1.0]), late, straddling, _block([])], 2.0)
     assert len(Reports(ready)) == 4  # the first block whole, two of the straddling one
     assert later[0] is late and [m.t_avail_s for m in later[1:]] == [3.0]
+
+
+def test_draws_taken_in_runs_across_blocks_are_the_rows_drawn_one_by_one():
+    from sim.sensors.base import _BLOCK, _Draws
+
+    a = _Draws(np.random.default_rng(4), 6, 5)
+    b = _Draws(np.random.default_rng(4), 6, 5)
+    for k in (3, 100, 250, 1, 600, 7):  # crossing one and several blocks of _BLOCK rows
+        na, ua = a.take(k)
+        rows = [b.next() for _ in range(k)]
+        assert na.tobytes() == np.array([r[0] for r in rows]).tobytes()
+        assert ua.tobytes() == np.array([r[1] for r in rows]).tobytes()
+    assert _BLOCK < 600

@@ -100,8 +100,21 @@ class _Draws:
             i = self._i
             self._i = i + k
             return self._norm[i : i + k], self._unif[i : i + k]
-        rows = [self.next() for _ in range(k)]
-        return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+        # Across blocks: the rest of this one, then whole new blocks, as next() draws them.
+        norms, unifs = [], []
+        if self._i < _BLOCK:  # (no block yet before the first draw)
+            norms.append(self._norm[self._i :])
+            unifs.append(self._unif[self._i :])
+        left = k - (_BLOCK - self._i)
+        while left > 0:
+            self._norm = self._rng.standard_normal((_BLOCK, self._n_norm))
+            self._unif = self._rng.random((_BLOCK, self._n_unif))
+            j = min(left, _BLOCK)
+            norms.append(self._norm[:j])
+            unifs.append(self._unif[:j])
+            self._i = j
+            left -= j
+        return np.concatenate(norms), np.concatenate(unifs)
 
 
 class TickView:

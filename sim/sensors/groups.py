@@ -27,6 +27,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from sim.inputs import CHANGES
 from sim.models.interfaces import Measurement, MeasurementBlock
 from sim.sensors.base import _BLOCK, Sensor, _scalar
 
@@ -109,6 +110,8 @@ class ScalarGroup:
         self._t0 = members[0].t0_s
         if self.kind == "element":
             self._fields = [(s.field, s.index) for s in members]
+            self._field_names = list(dict.fromkeys(f for f, _ in self._fields))
+            self._take_index: np.ndarray | None = None  # members in the concatenated fields
         else:  # sun_cosine
             normals = np.array([s._normal for s in members])
             self._nx, self._ny, self._nz = normals[:, 0], normals[:, 1], normals[:, 2]
@@ -126,6 +129,7 @@ class ScalarGroup:
             s._draws = _Grouped(s.name)
         self._inputs = [s.inputs for s in members]
         self._versions: tuple[int, ...] | None = None
+        self._changes_seen = -1
         self._last = np.zeros(m)  # held value of each member (stuck)
         self._has_last = np.zeros(m, dtype=bool)
         self.n_samples = 0
@@ -164,13 +168,11 @@ class ScalarGroup:
 
     def _truth(self, state: Any, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.kind == "element":
-            x = np.array(
-                [
-                    float(getattr(state, f) if k is None else getattr(state, f)[k])
-                    for f, k in self._fields
-                ]
-            )
-            return x, self._noise_sigma * normals
+            parts = [getattr(state, f) for f in self._field_names]
+            if self._take_index is None:
+                self._take_index = self._element_index(parts)
+            x = np.concatenate([np.atleast_1d(p) for p in parts])[self._take_index]
+            return x.astype(float), self._noise_sigma * normals
         ux, uy, uz = np.asarray(state.u_sun_b, dtype=float).tolist()
         c = self._nx * ux + self._ny * uy + self._nz * uz  # as SunSensor: x, y, z in order
         lit = c >= self._cos_fov
@@ -178,14 +180,24 @@ class ScalarGroup:
             lit[:] = False
         return np.where(lit, c, 0.0), np.where(lit, self._noise_sigma * normals, 0.0)
 
+    def _element_index(self, parts: list) -> np.ndarray:
+        """Where each member's element lies in the fields concatenated (their sizes fixed by
+        the state; a scalar field counts one)."""
+        start, k = {}, 0
+        for f, p in zip(self._field_names, parts, strict=True):
+            start[f] = k
+            k += np.size(p)
+        return np.array([start[f] + (0 if i is None else i) for f, i in self._fields])
+
     def sample_block(self, state: Any, t_s: float) -> MeasurementBlock:
         """Every member's sample at ``t_s`` (those reported: dropouts left out), in order, as
         one MeasurementBlock."""
         normals, unif = self._row()
         self.n_samples += 1
-        versions = tuple(i.version for i in self._inputs)
-        if versions != self._versions:
-            self._derive()
+        if CHANGES[0] != self._changes_seen:  # some input somewhere changed: ours?
+            self._changes_seen = CHANGES[0]
+            if tuple(i.version for i in self._inputs) != self._versions:
+                self._derive()
         x, noise = self._truth(state, normals)
         out = np.empty((len(x), 1))
         _pipeline_kernel(
