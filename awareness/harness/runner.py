@@ -225,8 +225,12 @@ class Run:
         counts, meas, last_kept = self.counts, self.measurements, self._last_kept
         for x in samples:
             if type(x) is MeasurementBlock:
-                for sid in x.sensor_ids:
-                    counts[sid] = counts.get(sid, 0) + 1
+                ids = x.sensor_ids
+                if ids and ids.count(ids[0]) == len(ids):  # one sensor's rows
+                    counts[ids[0]] = counts.get(ids[0], 0) + len(ids)
+                else:
+                    for sid in ids:
+                        counts[sid] = counts.get(sid, 0) + 1
                 if meas is not None:
                     self._keep(x, meas, keep_dt)
             else:
