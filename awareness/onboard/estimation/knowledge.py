@@ -94,6 +94,7 @@ class EstimatedKnowledge:
         self._orbit_lag_s = max(ns.nav_camera.latency_s, ns.radiometric.latency_s)
         self._orbit_commit_s = 10.0
         self._next_use: dict[str, float] = {}
+        self._plans: dict[tuple, list] = {}  # a block's sensor ids -> the rows _wanted reads
         self._t = float(initial.t_s)
         self._wheel_speeds = np.array(initial.wheel_speeds_rad_s, dtype=float)
         self._data_stored = float(initial.data_stored_bytes)
@@ -163,10 +164,14 @@ class EstimatedKnowledge:
                 out.append(x)
                 continue
             ids, t_s = x.sensor_ids, x.t_s
-            for i, sid in enumerate(ids):
-                group = _sensor_group(sid)
-                if group == "other":
-                    continue
+            plan = self._plans.get(ids)
+            if plan is None:  # the rows that feed a filter, and their groups (few layouts)
+                if len(self._plans) >= 512:  # (dropouts make more: keep the cache bounded)
+                    self._plans.clear()
+                groups = [(i, _sensor_group(sid)) for i, sid in enumerate(ids)]
+                plan = self._plans[ids] = [(i, g) for i, g in groups if g != "other"]
+            for i, group in plan:
+                sid = ids[i]
                 if group in ("star_tracker", "sun_sensor"):
                     t = float(t_s[i])
                     if t < next_use.get(sid, -math.inf):
