@@ -335,7 +335,7 @@ class Sensor:
         if got is None:
             return self._rows_one_by_one(q_rows, omega_rows, times, state, u_sun_rows)
         values, valid, keep = got
-        valid = np.broadcast_to(valid, keep.shape).tolist()
+        valid = valid.tolist() if type(valid) is np.ndarray else [bool(valid)] * len(keep)
         cov, lat, name = self._cov, self.latency_s, self.name
         return [
             Measurement.trusted(t, name, values[j], cov, t + lat, valid[j]) if keep[j] else None
@@ -358,7 +358,8 @@ class Sensor:
             return block_of([m for m in ms if m is not None])
         values, valid, keep = got
         t = np.asarray(times, dtype=float)
-        valid = np.broadcast_to(valid, keep.shape)
+        if type(valid) is not np.ndarray:  # one for all rows (np.full: broadcast_to is 6 us)
+            valid = np.full(len(keep), bool(valid))
         if not keep.all():
             t, values, valid = t[keep], values[keep], valid[keep]
         n = len(t)
