@@ -69,6 +69,22 @@ def _pipeline_kernel(
         out[j, 0] = v
 
 
+@numba.njit(cache=True)
+def _sun_cosine_kernel(u, irradiance, normals, cos_fov, noise_sigma, draws, x, noise):
+    """SunSensor._truth over the faces: the cosine on each normal (x, y, z summed in that
+    order, as there) inside the field of view (``cos_fov`` already less 1e-12) and lit, its
+    noise ``noise_sigma * draw``; 0 and no noise otherwise. Into ``x`` and ``noise``."""
+    lit = irradiance > 0.0
+    for j in range(normals.shape[0]):
+        c = u[0] * normals[j, 0] + u[1] * normals[j, 1] + u[2] * normals[j, 2]
+        if lit and c >= cos_fov[j]:
+            x[j] = c
+            noise[j] = noise_sigma[j] * draws[j]
+        else:
+            x[j] = 0.0
+            noise[j] = 0.0
+
+
 class _Grouped:
     """Stands in for a grouped member's draws: its samples are its group's."""
 
@@ -113,8 +129,7 @@ class ScalarGroup:
             self._field_names = list(dict.fromkeys(f for f, _ in self._fields))
             self._take_index: np.ndarray | None = None  # members in the concatenated fields
         else:  # sun_cosine
-            normals = np.array([s._normal for s in members])
-            self._nx, self._ny, self._nz = normals[:, 0], normals[:, 1], normals[:, 2]
+            self._normals = np.array([s._normal for s in members])
             self._cos_fov = np.array([s._cos_fov for s in members]) - 1e-12
         # The members' draws: their own generators, the same blocks; rows taken here.
         self._rngs = [s._draws._rng for s in members]
@@ -168,26 +183,36 @@ class ScalarGroup:
 
     def _truth(self, state: Any, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.kind == "element":
-            parts = [getattr(state, f) for f in self._field_names]
             if self._take_index is None:
-                self._take_index = self._element_index(parts)
-            x = np.concatenate([np.atleast_1d(p) for p in parts])[self._take_index]
-            return x.astype(float), self._noise_sigma * normals
-        ux, uy, uz = np.asarray(state.u_sun_b, dtype=float).tolist()
-        c = self._nx * ux + self._ny * uy + self._nz * uz  # as SunSensor: x, y, z in order
-        lit = c >= self._cos_fov
-        if not state.irradiance_w_m2 > 0.0:
-            lit[:] = False
-        return np.where(lit, c, 0.0), np.where(lit, self._noise_sigma * normals, 0.0)
+                self._layout(state)
+            buf = self._buf
+            for f, a, b in self._slices:  # the fields side by side, then each member's element
+                buf[a:b] = getattr(state, f)
+            return buf[self._take_index], self._noise_sigma * normals
+        x, noise = np.empty(len(normals)), np.empty(len(normals))
+        _sun_cosine_kernel(
+            np.asarray(state.u_sun_b, dtype=float),
+            float(state.irradiance_w_m2),
+            self._normals,
+            self._cos_fov,
+            self._noise_sigma,
+            normals,
+            x,
+            noise,
+        )
+        return x, noise
 
-    def _element_index(self, parts: list) -> np.ndarray:
-        """Where each member's element lies in the fields concatenated (their sizes fixed by
-        the state; a scalar field counts one)."""
-        start, k = {}, 0
-        for f, p in zip(self._field_names, parts, strict=True):
+    def _layout(self, state: Any) -> None:
+        """Where each field goes in the buffer and each member's element lies in it (the
+        fields' sizes are fixed by the state; a scalar field counts one)."""
+        start, k, self._slices = {}, 0, []
+        for f in self._field_names:
+            n = int(np.size(getattr(state, f)))
             start[f] = k
-            k += np.size(p)
-        return np.array([start[f] + (0 if i is None else i) for f, i in self._fields])
+            self._slices.append((f, k, k + n))
+            k += n
+        self._buf = np.empty(k)
+        self._take_index = np.array([start[f] + (0 if i is None else i) for f, i in self._fields])
 
     def sample_block(self, state: Any, t_s: float) -> MeasurementBlock:
         """Every member's sample at ``t_s`` (those reported: dropouts left out), in order, as
