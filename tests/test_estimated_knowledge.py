@@ -707,10 +707,13 @@ def test_malformed_housekeeping_readings_are_ignored_not_fatal():
     assert k2.data_stored_bytes == k1.data_stored_bytes
 
 
-def test_reading_blocks_by_their_columns_changes_no_decision(monkeypatch):
+@pytest.mark.parametrize("control_s", [1.0, 2.0])
+def test_reading_blocks_by_their_columns_changes_no_decision(monkeypatch, control_s):
     """EstimatedKnowledge._wanted leaves out the block rows no filter would use; with star
     tracker and sun sensor faults (invalid and non-finite samples, which must not use up a
-    decimation slot) the record and every innovation equal those of reading every row."""
+    decimation slot; onsets and ends inside control steps, whose lone ticks come as single
+    Measurements between the blocks) the record and every innovation equal those of reading
+    every row, also when a control step holds more than one star tracker slot (control_s 2 s)."""
     from awareness.harness.runner import simulate
     from faults import faults_from_tables
 
@@ -719,9 +722,11 @@ def test_reading_blocks_by_their_columns_changes_no_decision(monkeypatch):
             {"target": "star_tracker_1", "kind": "loss_of_track", "onset": 95.05, "duration": 30},
             {"target": "star_tracker_1", "kind": "dropout", "onset": 200, "magnitude": 0.5},
             {"target": "sun_sensor_px", "kind": "stuck", "onset": 150, "duration": 100},
+            {"target": "sun_sensor_px", "kind": "bias", "onset": 2.05, "duration": 0.5,
+             "magnitude": 1e-6},
         ]
-    )
-    s = default_scenario()
+    )  # fmt: skip
+    s = with_overrides(default_scenario(), onboard={"control_s": control_s})
     fast = simulate(s, faults, seed=8, duration_s=420.0)
     monkeypatch.setattr(EstimatedKnowledge, "_wanted", lambda self, ms: list(ms))
     every = simulate(s, faults, seed=8, duration_s=420.0)

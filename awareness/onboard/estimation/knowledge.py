@@ -121,7 +121,7 @@ class EstimatedKnowledge:
             if group == "gyro":
                 gyro.append(m)
                 continue
-            if group in ("star_tracker", "sun_sensor"):
+            if group in _DECIMATED:
                 if self._due(m, group):  # the gyro carries the attitude to it first
                     self._flush_gyro(gyro)
                     if group == "sun_sensor":
@@ -148,19 +148,30 @@ class EstimatedKnowledge:
     # --- pieces ---------------------------------------------------------------------------
 
     def _wanted(self, measurements) -> list[Measurement]:
-        """The measurements this step can use, in the order given: a MeasurementBlock's rows
+        """The measurements this step can use: a MeasurementBlock's rows
         (sim.models.interfaces.Reports) are read from its columns, and a Measurement is made
         only of a row that feeds something. Left out: sensors no filter reads, and the star
-        tracker and sun sensor samples that :meth:`_due` would not use (its rule run here on a
-        copy of its state: a row it refuses never changes that state, so leaving it out
-        changes no decision)."""
+        tracker and sun sensor samples that :meth:`_due` would not use: its rule (:meth:`_slot`)
+        run here on a copy of its state, over each sensor's reports in time order, as the
+        update loop meets them (a report it refuses never changes that state, so leaving it
+        out changes no decision). Reports of one sensor out of time order: every one is kept
+        (the update loop sorts them)."""
         parts = getattr(measurements, "parts", None)
         if parts is None:
             return list(measurements)
         out: list[Measurement] = []
         next_use = dict(self._next_use)
+        last_t: dict[str, float] = {}
         for x in parts:
             if type(x) is not MeasurementBlock:
+                group = _sensor_group(x.sensor_id)
+                if group in _DECIMATED:
+                    t = time_key(x)
+                    if t < last_t.get(x.sensor_id, -math.inf):
+                        return list(measurements)
+                    last_t[x.sensor_id] = t
+                    if not self._slot(next_use, x.sensor_id, group, t, _usable(x, t)):
+                        continue
                 out.append(x)
                 continue
             ids, t_s = x.sensor_ids, x.t_s
@@ -171,15 +182,29 @@ class EstimatedKnowledge:
                 groups = [(i, _sensor_group(sid)) for i, sid in enumerate(ids)]
                 plan = self._plans[ids] = [(i, g) for i, g in groups if g != "other"]
             for i, group in plan:
-                sid = ids[i]
-                if group in ("star_tracker", "sun_sensor"):
+                if group in _DECIMATED:
+                    sid = ids[i]
                     t = float(t_s[i])
-                    if t < next_use.get(sid, -math.inf):
+                    t = t if math.isfinite(t) else -math.inf  # as time_key
+                    if t < last_t.get(sid, -math.inf):
+                        return list(measurements)
+                    last_t[sid] = t
+                    usable = bool(x.valid[i]) and t > -math.inf and _finite_sum(x.values[i])
+                    if not self._slot(next_use, sid, group, t, usable):
                         continue
-                    if x.valid[i] and math.isfinite(t) and np.isfinite(np.sum(x.values[i])):
-                        next_use[sid] = t + self._update_period(group) - 1e-9
                 out.append(x[i])
         return out
+
+    def _slot(self, next_use: dict, sensor_id: str, group: str, t: float, usable: bool) -> bool:
+        """The decimation rule of the star trackers and sun sensors: a sensor's first sample at
+        or after each update period is used; a sample that is not ``usable`` (invalid, or not
+        finite in time or value) goes to the filter, to be rejected with its reason, without
+        using up the slot. Updates ``next_use``."""
+        if t < next_use.get(sensor_id, -math.inf):
+            return False
+        if usable:
+            next_use[sensor_id] = t + self._update_period(group) - 1e-9
+        return True
 
     def _update_period(self, group: str) -> float:
         e = self.estimation
@@ -243,11 +268,7 @@ class EstimatedKnowledge:
         (a sample that is invalid or not finite goes to the filter, to be rejected with its
         reason, without using up the slot)."""
         t = time_key(m)
-        if t < self._next_use.get(m.sensor_id, -math.inf):
-            return False
-        if m.valid and math.isfinite(t) and np.isfinite(np.sum(m.value)):
-            self._next_use[m.sensor_id] = t + self._update_period(group) - 1e-9
-        return True
+        return self._slot(self._next_use, m.sensor_id, group, t, _usable(m, t))
 
     def _flush_gyro(self, rows: list[Measurement]) -> None:
         """Propagate the attitude over the gyro samples gathered (one compiled block; the filter
@@ -388,6 +409,19 @@ def _reading(m: Measurement) -> float | None:
     if not m.valid or v.size != 1 or not math.isfinite(float(v.flat[0])):
         return None
     return float(v.flat[0])
+
+
+#: The sensor groups whose samples are decimated (EstimatedKnowledge._slot).
+_DECIMATED = ("star_tracker", "sun_sensor")
+
+
+def _finite_sum(value) -> bool:
+    return bool(np.isfinite(np.sum(value)))
+
+
+def _usable(m: Measurement, t: float) -> bool:
+    """A sample that can use up a decimation slot: valid, finite in time and value."""
+    return bool(m.valid) and math.isfinite(t) and _finite_sum(m.value)
 
 
 def _wheel_index(sensor_id: str) -> int:
