@@ -231,9 +231,13 @@ class World:
             self._update_sep()
         elif t == "wings":
             try:
-                angle = float(v)
+                angle = float(v)  # the flight software's float
             except (TypeError, ValueError):
-                angle = math.nan
+                a = np.asarray(v, dtype=object).reshape(-1)  # or a one-element array
+                try:
+                    angle = float(a[0]) if a.size == 1 else math.nan
+                except (TypeError, ValueError):
+                    angle = math.nan
             if not math.isfinite(angle):
                 raise ValueError(f"command wings: expected 1 finite number, got {v!r}")
             self.cmd_wing_angle_rad = angle
@@ -283,6 +287,11 @@ class World:
         each tick's attitude and body rate are kept in it (rows 0 .. n_ticks - 1), for the
         sensors that sample faster than the caller looks (from ``row`` on)."""
         left = int(n_ticks)
+        if history is not None and not 0 <= row <= len(history.q_i_b) - left:
+            raise ValueError(
+                f"advance: rows {row} .. {row + left - 1} do not fit a history of "
+                f"{len(history.q_i_b)} rows"
+            )  # (the compiled loop writes them unchecked)
         while left > 0:
             self._tick_events()
             m = min(left, self._ticks_to_next_event())

@@ -395,3 +395,63 @@ def test_star_tracker_rows_with_their_own_sun_directions_equal_single_samples():
     assert [m.valid for m in rows] == [m.valid for m in single] == [j % 3 != 0 for j in range(k)]
     for x, y in zip(rows, single, strict=True):
         assert x.value.tobytes() == y.value.tobytes()
+
+
+@pytest.mark.parametrize("duration_s", [65.5, 61.37])
+def test_held_rows_reach_the_flight_software_by_its_last_step(monkeypatch, duration_s):
+    """A run that ends off a record step: the rows held since the last record step are handed
+    to the flight software at its last control step, as at every step for a reader (the same
+    record, summary and counts)."""
+    from awareness.harness.knowledge import PerfectKnowledge
+
+    s = undispersed(default_scenario())
+    held = simulate(s, seed=2, duration_s=duration_s, knowledge="perfect")
+    monkeypatch.setattr(PerfectKnowledge, "reads_measurements", True)
+    each = simulate(s, seed=2, duration_s=duration_s, knowledge="perfect")
+    assert held.onboard_summary["measurements_seen"] == each.onboard_summary["measurements_seen"]
+    assert held == each
+
+
+def test_a_stopped_run_keeps_the_samples_of_its_held_rows(monkeypatch):
+    """An error at 55.05 s, rows held since the 50 s record step: the stopped record still
+    counts and logs them, as a run sampling at every stretch does."""
+    from awareness.harness.knowledge import PerfectKnowledge
+    from sim.world import World
+
+    apply = World.apply
+
+    def failing(self, command):
+        if self.elapsed_s > 55.0:
+            raise RuntimeError("actuator bus fault")
+        return apply(self, command)
+
+    monkeypatch.setattr(World, "apply", failing)
+    records = []
+    for reads in (False, True):
+        monkeypatch.setattr(PerfectKnowledge, "reads_measurements", reads)
+        with pytest.raises(RunStopped) as stop:
+            _run(seed=4)
+        records.append(stop.value.record)
+    held, each = records
+    assert not held.complete and held.measurement_counts == each.measurement_counts
+    assert held.measurements == each.measurements
+    assert held.measurement_counts["gyro"] >= 550
+
+
+def test_the_measurement_record_copies_what_it_keeps():
+    """A kept block row is copied (a view would keep the whole block alive)."""
+    from awareness.harness.runner import build
+
+    run = build(undispersed(default_scenario()), knowledge="perfect", seed=1)
+    run.start(30.0, record_measurements=True)
+    run.advance_to(300)
+    assert run.measurements._values and all(v.base is None for v in run.measurements._values)
+
+
+def test_a_history_too_small_for_the_stretch_is_refused():
+    from awareness.harness.runner import build
+    from sim.world import AttitudeHistory
+
+    world = build(default_scenario(), knowledge=None, with_sensors=False).world
+    with pytest.raises(ValueError, match="do not fit a history of 4 rows"):
+        world.advance(6, AttitudeHistory(4), 2)

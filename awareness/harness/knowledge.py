@@ -37,10 +37,13 @@ class PerfectKnowledge:
 
         Built positionally, the SoC mean in plain floats: this runs at every control step, where
         keyword construction and numpy's mean of two numbers cost more than the rest of the
-        read (``sum / n`` adds in the same order as numpy's mean for fewer than 8 packs and to
+        read (a plain loop adds in the same order as numpy's mean for fewer than 8 packs, and to
         rounding beyond)."""
         st = self.world.state
-        soc = st.battery_soc.tolist()
+        soc = 0.0
+        packs = st.battery_soc.tolist()
+        for x in packs:  # (not sum(): from Python 3.12 it compensates, numpy's mean does not)
+            soc += x
         return Knowledge(
             st.t_s,
             PERFECT,
@@ -52,7 +55,7 @@ class PerfectKnowledge:
             st.r_sb_sun_i.copy(),
             st.v_sb_sun_i.copy(),
             st.r_earth_sun_i.copy(),
-            sum(soc) / len(soc),
+            soc / len(packs),
             st.mass_kg,
             st.data_stored_bytes,
             st.sep_propellant_kg,

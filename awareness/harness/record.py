@@ -98,7 +98,7 @@ class MeasurementRecorder:
         v = m.value
         self._width = max(self._width, v.size)
         self._rows.append((k, m.t_s, m.t_avail_s, bool(m.valid), v.size))
-        self._values.append(v)
+        self._values.append(np.array(v))  # a copy: a block row's value is a view of its block
 
     def log(self) -> MeasurementLog:
         n = len(self._rows)

@@ -170,8 +170,9 @@ class Run:
                     # (if it reads measurements), the record, the end of this call; then
                     # the sensors that read more than the attitude, at the stretch's end.
                     end = now + n
+                    control = onboard is not None and end % k_ctl == 0
                     if (
-                        (not self._defer and onboard is not None and end % k_ctl == 0)
+                        (control and (not self._defer or tick - end < k_ctl))  # (the last)
                         or end % k_rec == 0
                         or end >= tick
                     ):
@@ -273,6 +274,12 @@ class Run:
     def record(self, duration_s: float, wall_s: float = 0.0, stop: BaseException | None = None):
         """The RunRecord of what was computed (``complete`` unless ``stop``)."""
         world, onboard = self.world, self.onboard
+        if self._rows and self.sensors is not None:  # a run stopped with rows held: sample them
+            try:
+                keep_dt = self.scenario.steps.record_s - 0.5 * world.clock.dt_s
+                self._take(self._sample_held(), keep_dt)
+            except Exception:  # what the record holds already is not to be lost to this
+                self._rows = 0
         reason = ""
         if isinstance(stop, KeyboardInterrupt):
             reason = f"interrupted (Ctrl-C) at {world.elapsed_s:g} s of {duration_s:g} s"

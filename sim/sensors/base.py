@@ -18,9 +18,15 @@ stuck               False                     report the last value before it st
 dropout_prob        0.0                       probability that a due sample is not produced
 ==================  ========================  =============================================
 
-They are applied in ONE place, :meth:`Sensor._finish`, in this order:
+They are specified in ONE place, :meth:`Sensor._finish`, in this order:
 ``true value -> * scale_factor -> + bias + drift -> + noise (already * noise_scale) -> + spike
 -> quantisation -> saturation -> output map -> stuck -> dropout``.
+
+Its faster forms do the same IEEE operations in the same order, and tests pin each to it bit for
+bit: :meth:`Sensor._finish_scalar` (Python floats, one scalar sample), ``_finish_rows_kernel``
+(compiled, the rows of a vector sensor: tests/test_simulate.py, fault by fault) and
+``sim.sensors.groups._pipeline_kernel`` (compiled, the scalar sensors of a group:
+tests/test_sensor_groups.py).
 
 The pipeline works on a vector of size ``n`` (the sensor's *pipeline space*). For most sensors
 that is the reported value itself. For the direction sensors (star tracker, nav camera) it is
@@ -362,6 +368,7 @@ class Sensor:
             valid = np.full(len(keep), bool(valid))
         if not keep.all():
             t, values, valid = t[keep], values[keep], valid[keep]
+            values.setflags(write=False)  # (a copy now: read-only as the block's doc says)
         n = len(t)
         return MeasurementBlock(
             t, (self.name,) * n, values, (self._cov,) * n, t + self.latency_s, valid

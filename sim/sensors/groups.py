@@ -9,14 +9,15 @@ order, same period) at once and gives the very same Measurements, bit for bit, a
 
 * the same draws: each member keeps its own generator and its blocks of ``_BLOCK`` rows, drawn
   at the same due samples (so adding a sensor still leaves the others' noise unchanged);
-* the same pipeline (sim.sensors.base, "applied in ONE place"), written over the members as
-  numpy arrays with the same elementwise operations in the same order;
+* the same pipeline (sim.sensors.base), compiled over the members (_pipeline_kernel) with the
+  same IEEE operations in the same order;
 * the fault inputs read from each member's own ``inputs``; the arrays derived from them are
   rebuilt only when one of them has changed (``DeclaredInputs.version``).
 
 What a member measures is declared by its class (``group_truth``): a TruthState element with
 white noise (telemetry, tachometers), or the cosine of the Sun direction on a face normal (sun
-sensors). A grouped member is sampled only through its group: its own ``sample`` raises.
+sensors). A grouped member is sampled only through its group: its own ``sample`` raises (and
+its ``n_samples`` stays 0: the group counts its samples).
 """
 
 from __future__ import annotations
@@ -96,7 +97,8 @@ class _Grouped:
     def next(self):
         raise RuntimeError(f"{self.name} is sampled through its sensor group (sim.sensors.groups)")
 
-    take = next
+    def take(self, k: int):
+        self.next()
 
 
 class ScalarGroup:

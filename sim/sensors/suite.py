@@ -23,7 +23,7 @@ from sim.sensors.attitude_sensors import (
     SunSensor,
     WheelTachometer,
 )
-from sim.sensors.base import Sensor, TickView
+from sim.sensors.base import Sensor
 from sim.sensors.comms_sensors import DownlinkCn0
 from sim.sensors.config import SensorsConfig
 from sim.sensors.groups import ScalarGroup, groupable
@@ -155,32 +155,6 @@ class SensorSuite:
             )
         return n
 
-    def sample_history(
-        self,
-        state: Any,
-        q_rows: Any,
-        omega_rows: Any,
-        t0_s: float,
-        ticks: range,
-        only: list[tuple[int, Sensor]],
-    ) -> list[Measurement]:
-        """Measurements of the attitude-only sensors ``only`` due at the past ``ticks`` of a
-        stretch, whose attitudes and body rates are ``q_rows`` and ``omega_rows`` (one row per
-        tick; the rest of the state, the Sun direction, is as now): in the order
-        :meth:`sample` would have given them tick by tick. Times are ``t0_s + tick * dt``."""
-        per_sensor = self._history(state, q_rows, omega_rows, t0_s, ticks, only, blocks=False)
-        out: list[Measurement] = []
-        for j in range(len(ticks)):
-            for got in per_sensor:
-                m = got.get(j)
-                if m is None:
-                    continue
-                if type(m) is list:  # a group's
-                    out += m
-                else:
-                    out.append(m)
-        return out
-
     def history_items(
         self,
         state: Any,
@@ -189,36 +163,25 @@ class SensorSuite:
         t0_s: float,
         ticks: range,
         only: list[tuple[int, Sensor]],
-        at_end: list[tuple[int, Sensor]] = (),
         u_sun_rows: Any = None,
-    ) -> list[Measurement | MeasurementBlock]:
-        """:meth:`sample_history` as MeasurementBlocks, sensor by sensor (not in tick order:
-        what the runner hands on, without a Python object per report). Row ``j`` of
-        ``q_rows``, ``omega_rows`` and ``u_sun_rows`` (the Sun direction in body axes of the
-        row's power step; None: the state's for all) is tick ``ticks[j]``; the last may be the
-        world as it is now. ``at_end``: sensors sampled at the last tick of ``ticks`` (if due)
-        from ``state``, as :meth:`sample_items` would (the sensors that read more than the
-        attitude)."""
-        per_sensor = self._history(
-            state, q_rows, omega_rows, t0_s, ticks, only, blocks=True, u_sun_rows=u_sun_rows
-        )
-        out = [b for got in per_sensor for b in got]
-        if at_end:
-            out += self._due(state, t0_s + ticks[-1] * self.attitude_dt_s, ticks[-1], at_end)
-        return out
-
-    def _history(
-        self, state, q_rows, omega_rows, t0_s, ticks, only, blocks: bool, u_sun_rows=None
-    ) -> list:
+    ) -> list[MeasurementBlock]:
+        """The samples of the attitude-only sensors ``only`` (gyro, star trackers) due at the
+        past ``ticks`` of a stretch, one MeasurementBlock per sensor (sensor by sensor, not in
+        tick order: what the runner hands on, without a Python object per report). Row ``j``
+        of ``q_rows``, ``omega_rows`` and ``u_sun_rows`` (the Sun direction in body axes of the
+        row's power step; None: the state's for all) is tick ``ticks[j]``, at time
+        ``t0_s + tick * dt``; the last may be the world as it is now."""
         dt = self.attitude_dt_s
         times = [t0_s + n * dt for n in ticks]
         if self._last_tick is not None and ticks[0] <= self._last_tick:
             raise ValueError(f"tick {ticks[0]} is not after the last sampled tick")
-        per_sensor: list = []
+        out: list[MeasurementBlock] = []
         n_rows = len(ticks)
         for k, sensor in only:
+            if not sensor.attitude_only:
+                raise ValueError(f"{sensor.name}: reads more than the attitude (no history)")
             if k == 1:  # every row: slices, no copies
-                due, at = range(n_rows), times
+                at = times
                 q, w = q_rows[:n_rows], omega_rows[:n_rows]
                 u = None if u_sun_rows is None else u_sun_rows[:n_rows]
             else:
@@ -228,23 +191,9 @@ class SensorSuite:
                 at = [times[j] for j in due]
                 q, w = q_rows[due], omega_rows[due]
                 u = None if u_sun_rows is None else u_sun_rows[due]
-            if isinstance(sensor, ScalarGroup):
-                us = [None] * len(due) if u is None else u
-                views = [TickView(state, a, b, c) for a, b, c in zip(q, w, us, strict=True)]
-                if blocks:
-                    per_sensor.append(
-                        [sensor.sample_block(v, t) for v, t in zip(views, at, strict=True)]
-                    )
-                else:
-                    ms = [sensor.sample(v, t) for v, t in zip(views, at, strict=True)]
-                    per_sensor.append(dict(zip(due, ms, strict=True)))
-            elif blocks:
-                per_sensor.append([sensor.sample_block(q, w, at, state, u)])
-            else:
-                ms = sensor.sample_rows(q, w, at, state, u)
-                per_sensor.append(dict(zip(due, ms, strict=True)))
+            out.append(sensor.sample_block(q, w, at, state, u))
         self._last_tick = ticks[-1]
-        return per_sensor
+        return out
 
     def sample(
         self, state: Any, t_s: float, only: list[tuple[int, Sensor]] | None = None
