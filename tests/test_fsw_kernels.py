@@ -1,13 +1,17 @@
-"""The flight software's compiled kernels against the numpy / plain-Python forms they replace.
+"""The flight software's compiled kernels (awareness.onboard.kernels) against the numpy /
+plain-Python forms they replace.
 
 Reference values: the functions ``_ref_*`` below are the implementations of
 awareness.onboard.control, .guidance, .pointing, .allocation and awareness.harness.knowledge as
 they stood at commit 14f7c05 (before the kernels), copied here verbatim but for names, and
-sim.models.attitude.wheel_momentum_b / sim.models.quaternion (unchanged). Every kernel is held to
-them on random inputs to 1e-12 relative (of the largest component) or better; the fused control
-step (flight_software.control_step_kernel, through FlightSoftware(compiled=True)) is held to the
-unfused path through the public functions (FlightSoftware(compiled=False)), state by state and
-along a closed loop.
+sim.models.attitude.wheel_momentum_b / sim.models.quaternion (unchanged). They are the
+independent reference: no kernel's arithmetic is derived from them or shares code with them.
+Every kernel (each scalar form and each array-writing wrapper) is held to them on random inputs
+to 1e-12 relative (of the largest component) or better; the fused control step
+(kernels.control_step_kernel, through FlightSoftware(compiled=True)) is held to the unfused path
+through the public functions (FlightSoftware(compiled=False)), state by state and along a
+closed loop. ``PINNED`` names, for every kernel of awareness.onboard.kernels, the test that pins
+it (test_every_kernel_is_pinned checks that none is missing).
 """
 
 from __future__ import annotations
@@ -17,13 +21,16 @@ import math
 
 import numpy as np
 import pytest
+from numba.core.dispatcher import Dispatcher
 from scipy.optimize import nnls
 
 from awareness.harness.closed_loop import fsw_config
 from awareness.harness.knowledge import PERFECT, PerfectKnowledge
 from awareness.harness.runner import build
+from awareness.onboard import allocation, control, pointing
 from awareness.onboard import flight_software as F
 from awareness.onboard import guidance as G
+from awareness.onboard import kernels as K
 from awareness.onboard.allocation import (
     Desaturation,
     ThrusterAllocator,
@@ -79,6 +86,8 @@ def fsw_run():
 
 
 # --- references: the pre-kernel implementations (commit 14f7c05) ---------------------------
+# The independent reference the kernels are pinned to (kept as they were, on purpose: they are
+# not the kernels' code, so an error in a kernel cannot hide in them).
 
 
 def _ref_core(lam, q_i_b, omega_b, q_ref_i_b, omega_ref_b, omega_dot_ref_b):
@@ -267,6 +276,64 @@ def _ref_actuators(u, w, active, wheels, thrusters, desat):
 
 # --- the models' kernels ------------------------------------------------------------------
 
+#: Every compiled kernel of awareness.onboard.kernels and the test here that pins it.
+PINNED = {
+    "qnormalize": "test_quaternion_kernels_match_sim_models_quaternion",
+    "angle_between": "test_quaternion_kernels_match_sim_models_quaternion",
+    "slew_profile_kernel": "test_slew_kernels_match_the_numpy_reference",
+    "slew_reference": "test_slew_kernels_match_the_numpy_reference",
+    "slew_reference_kernel": "test_slew_kernels_match_the_numpy_reference",
+    "_triad": "test_align_attitude_kernel_matches_triad_and_scipy",
+    "align_attitude_kernel": "test_align_attitude_kernel_matches_triad_and_scipy",
+    "tracking_errors": "test_tracking_kernels_match_the_float_law",
+    "tracking_torque": "test_tracking_kernels_match_the_float_law",
+    "tracking_errors_kernel": "test_tracking_kernels_match_the_float_law",
+    "tracking_torque_kernel": "test_tracking_kernels_match_the_float_law",
+    "wheel_torques_kernel": "test_allocation_kernels_match_the_numpy_forms",
+    "desat_update_kernel": "test_allocation_kernels_match_the_numpy_forms",
+    "desat_torque_kernel": "test_allocation_kernels_match_the_numpy_forms",
+    "best_wing_angle": "test_wing_angle_kernel_matches_the_numpy_form",
+    "best_wing_angle_kernel": "test_wing_angle_kernel_matches_the_numpy_form",
+    "control_step_kernel": "test_fused_step_matches_the_unfused_path_state_by_state",
+}
+
+
+def test_every_kernel_is_pinned():
+    """A kernel added to awareness.onboard.kernels needs a test here (and a line in PINNED)."""
+    kernels = {name for name, v in vars(K).items() if isinstance(v, Dispatcher)}
+    assert kernels == set(PINNED)
+    assert all(callable(globals()[test]) for test in PINNED.values())
+
+
+def test_models_reexport_their_kernels():
+    """The kernels stay importable from the models that use them (one object: no copy)."""
+    for module, names in (
+        (G, ("slew_profile_kernel", "slew_reference_kernel", "align_attitude_kernel")),
+        (control, ("tracking_errors_kernel", "tracking_torque_kernel")),
+        (allocation, ("wheel_torques_kernel", "desat_update_kernel", "desat_torque_kernel")),
+        (pointing, ("best_wing_angle_kernel",)),
+        (F, ("control_step_kernel",)),
+    ):
+        for name in names:
+            assert getattr(module, name) is getattr(K, name), (module.__name__, name)
+    slew = EigenAxisSlew(Q.IDENTITY, Q.IDENTITY, 0.0, 1.0, 1.0)
+    assert G.SLEW_STATE_SIZE == K.SLEW_STATE_SIZE == slew._state.size
+
+
+def test_quaternion_kernels_match_sim_models_quaternion():
+    rng = np.random.default_rng(9)
+    cases = [rng.standard_normal(4) * 10.0 ** rng.uniform(-3, 3) for _ in range(N)]
+    cases += [np.array(c, dtype=float) for c in (  # half-turns: the tie-break at w == 0
+        (1.0, 2.0, 3.0, 0.0), (-1.0, 2.0, 3.0, 0.0), (0.0, -2.0, 3.0, 0.0), (0.0, 0.0, -3.0, 0.0),
+        (0.0, 2.0, -3.0, -0.0), (-1.0, -2.0, -3.0, -4.0))]  # fmt: skip
+    for q in cases:
+        np.testing.assert_array_equal(np.array(K.qnormalize(*q)), Q.normalize(q))
+    for i in range(N):
+        p, q = cases[i], cases[(7 * i + 3) % len(cases)]
+        if i % 4 == 0:  # nearly equal attitudes, where the atan2 form matters
+            q = Q.multiply(Q.normalize(p), Q.from_rotvec(1e-9 * rng.standard_normal(3)))
+        assert K.angle_between(*p, *q) == pytest.approx(Q.angle_between(p, q), rel=REL, abs=1e-300)
+
 
 def test_tracking_kernels_match_the_float_law():
     rng = np.random.default_rng(1)
@@ -286,10 +353,16 @@ def test_tracking_kernels_match_the_float_law():
         tracking_errors_kernel(q, w, q_ref, wr, wdr, 0.07, out)
         for row, ref in zip(out, _ref_core(0.07, q, w, q_ref, wr, wdr), strict=True):
             _close(row, ref)
+        tup = tuple(q), tuple(w), tuple(q_ref), tuple(wr), tuple(wdr)
+        for row, ref in zip(K.tracking_errors(*tup, 0.07), _ref_core(0.07, *tup), strict=True):
+            _close(row, ref)
         u = np.empty(3)
         tracking_torque_kernel(q, w, h, q_ref, wr, wdr, ctrl._J_k, ctrl._K_k, 0.07, u)
         u_ref = _ref_torque(ctrl, q, w, h, q_ref, wr, wdr)
         _close(u, u_ref)
+        J9, K9 = tuple(ctrl.J_b.reshape(-1)), tuple(ctrl.K_nms.reshape(-1))
+        u_t = K.tracking_torque(tuple(q), tuple(w), tuple(h), *tup[2:], J9, K9, 0.07)
+        _close(u_t, u_ref)
         _close(ctrl.torque(q, w, h, q_ref, wr, wdr), u_ref)
         _close(
             ctrl.errors(q, w, q_ref, wr, wdr).omega_r_dot_rad_s2,
@@ -321,8 +394,8 @@ def test_slew_kernels_match_the_numpy_reference():
             _close(out[:4], ref[0])
             _close(out[4:7], ref[1])
             _close(out[7:], ref[2])
-            # The flight software's copy of it.
-            _close(F._slew_reference(slew._state, t), np.concatenate(ref))
+            # The scalar form the array-writing kernel and the control step call.
+            _close(K.slew_reference(slew._state, t), np.concatenate(ref))
     null = EigenAxisSlew(Q.IDENTITY, Q.IDENTITY, 5.0, 1e-3, 1e-4)
     np.testing.assert_array_equal(null.reference(10.0)[0], Q.IDENTITY)
 
@@ -336,9 +409,15 @@ def test_align_attitude_kernel_matches_triad_and_scipy():
         out = np.empty(4)
         assert G.align_attitude_kernel(*v, out) == 0
         np.testing.assert_array_equal(out, q)
+        p, s = unit(v[0]), unit(v[2])  # the body pair's triad, as _ref_align's triad makes it
+        M = np.empty((3, 3))
+        assert K._triad(p, s, M)
+        t2 = np.cross(p, s) / float(np.linalg.norm(np.cross(p, s)))
+        _close(M, np.column_stack([p, t2, np.cross(p, t2)]))
     # Half-turns (q_s = 0 after rounding or exactly): the properised representation agrees.
     x = np.array([1.0, 0.0, 0.0])
     y = np.array([0.0, 1.0, 0.0])
+    assert not K._triad(x, -3.0 * x, np.empty((3, 3)))  # parallel: no triad
     for args in ((x, -x, y, y), (x, x, y, -y), (y, -y, x, x)):
         _close(align_attitude(*args), _ref_align(*args))
     with pytest.raises(ValueError, match="primary_b must be non-zero"):
@@ -358,6 +437,9 @@ def test_wing_angle_kernel_matches_the_numpy_form(fsw_run):
         ref = _ref_best_wing(arrays, u)
         assert best_wing_angle_rad(arrays, u) == pytest.approx(ref, rel=REL, abs=1e-300)
         assert best_wing_angle_kernel(Aw, Bw, w, tol, u) == pytest.approx(ref, rel=REL, abs=1e-300)
+        scaled = 10.0 ** rng.uniform(-6, 12) * u  # the scalar form normalises
+        assert K.best_wing_angle(Aw, Bw, w, tol, *scaled) == pytest.approx(ref, rel=REL, abs=1e-300)
+    assert math.isnan(K.best_wing_angle(Aw, Bw, w, tol, 0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="u_sun_b must be non-zero"):
         best_wing_angle_rad(arrays, np.zeros(3))
 

@@ -31,9 +31,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from scipy.optimize import nnls
+
+# The compiled kernels (allocation runs at every control step: as numpy on 3- and 4-vectors it
+# cost some 40 us a step) live in awareness.onboard.kernels, beside the flight software's
+# control-step kernel that calls them (numba's cache keys a kernel on its own source file: see
+# that module). They are unchecked: the public methods here validate once, and pass writable
+# float64 arrays (one signature per kernel; a deep copy or a pickle of a read-only array is
+# writable, so the private copies are writable). Re-exported here.
+from awareness.onboard.kernels import (
+    desat_torque_kernel,
+    desat_update_kernel,
+    wheel_torques_kernel,
+)
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -64,77 +75,6 @@ def _unit_rows(name: str, x) -> np.ndarray:
     if np.any(np.abs(np.linalg.norm(a, axis=1) - 1.0) > 1e-6):
         raise ValueError(f"{name} rows must be unit vectors")
     return a
-
-
-# ----------------------------------------------------------------------------------------------
-# Compiled kernels
-# ----------------------------------------------------------------------------------------------
-# Allocation runs at every control step: as numpy on 3- and 4-vectors (a dozen calls of about
-# 1 us each, and the validation) it cost some 40 us a step. The kernels are unchecked: the
-# public methods validate once, and pass writable float64 arrays (one signature per kernel; a
-# deep copy or a pickle of a read-only array is writable, so the private copies are writable).
-# awareness.onboard.flight_software fuses copies of them into its control-step kernel (a numba
-# kernel calling another module's kernels is not re-cached when that module changes);
-# tests/test_fsw_kernels.py pins them to the numpy forms.
-
-
-@numba.njit(cache=True)
-def wheel_torques_kernel(A_pinv, max_torque_nm, u_b, tau):
-    """Motor torques ``tau = -A^+ u`` [N m] into ``tau`` (n,), scaled uniformly to
-    ``max_torque_nm``; returns the scale in (0, 1]. ``A_pinv`` (n, 3), ``u_b`` (3,) [N m, body]."""
-    peak = 0.0
-    for i in range(tau.shape[0]):
-        tau[i] = -(A_pinv[i, 0] * u_b[0] + A_pinv[i, 1] * u_b[1] + A_pinv[i, 2] * u_b[2])
-        peak = max(peak, abs(tau[i]))
-    scale = 1.0
-    if peak > max_torque_nm:
-        scale = max_torque_nm / peak
-        for i in range(tau.shape[0]):
-            tau[i] = tau[i] * scale
-    return scale
-
-
-@numba.njit(cache=True)
-def desat_update_kernel(active, axes_b, A_pinv, inertia, max_speed, params, w):
-    """Desaturation.update: the new state of the hysteresis. ``axes_b`` (n, 3), ``A_pinv``
-    (n, 3), ``inertia`` [kg m^2] and ``max_speed`` [rad/s] of the wheels; ``params`` the
-    Desaturation's (start, stop, gain, max torque, h_target (3)); ``w`` (n,) speeds [rad/s]."""
-    n = w.shape[0]
-    if not active:
-        peak = 0.0
-        for i in range(n):
-            peak = max(peak, abs(w[i]))
-        return peak > params[0] * max_speed
-    # Momentum still to remove, h - h_target with h = I_w A w, carried by minimum-norm speeds.
-    e0 = e1 = e2 = 0.0
-    for i in range(n):
-        e0 += axes_b[i, 0] * w[i]
-        e1 += axes_b[i, 1] * w[i]
-        e2 += axes_b[i, 2] * w[i]
-    e0, e1, e2 = inertia * e0 - params[4], inertia * e1 - params[5], inertia * e2 - params[6]
-    peak = 0.0
-    for i in range(n):
-        peak = max(peak, abs((A_pinv[i, 0] * e0 + A_pinv[i, 1] * e1 + A_pinv[i, 2] * e2) / inertia))
-    return not peak < params[1] * max_speed
-
-
-@numba.njit(cache=True)
-def desat_torque_kernel(axes_b, inertia, params, w, T):
-    """Desaturation.torque_b into ``T`` (3,): ``-gain (h - h_target)`` [N m], magnitude-limited
-    (arguments as :func:`desat_update_kernel`)."""
-    h0 = h1 = h2 = 0.0
-    for i in range(w.shape[0]):
-        h0 += axes_b[i, 0] * w[i]
-        h1 += axes_b[i, 1] * w[i]
-        h2 += axes_b[i, 2] * w[i]
-    g = params[2]
-    T[0] = -g * (inertia * h0 - params[4])
-    T[1] = -g * (inertia * h1 - params[5])
-    T[2] = -g * (inertia * h2 - params[6])
-    n = math.sqrt(T[0] * T[0] + T[1] * T[1] + T[2] * T[2])
-    if n > params[3]:
-        c = params[3] / n
-        T[0], T[1], T[2] = T[0] * c, T[1] * c, T[2] * c
 
 
 # ----------------------------------------------------------------------------------------------
@@ -176,7 +116,7 @@ class WheelAllocator:
     wheel_inertia_kg_m2: float
     A: np.ndarray = field(init=False, repr=False)
     A_pinv: np.ndarray = field(init=False, repr=False)
-    #: Writable copies of ``axes_b`` and ``A_pinv`` for the kernels (see "Compiled kernels").
+    #: Writable copies of ``axes_b`` and ``A_pinv`` for the kernels (see the imports).
     _axes_k: np.ndarray = field(init=False, repr=False)
     _pinv_k: np.ndarray = field(init=False, repr=False)
 
@@ -332,7 +272,7 @@ class Desaturation:
     gain_per_s: float = 1.0 / 30.0
     max_torque_nm: float = 1.5e-3
     h_target_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    #: (start, stop, gain, max torque, h_target (3)) for the kernels (see "Compiled kernels").
+    #: (start, stop, gain, max torque, h_target (3)) for the kernels (see the imports).
     _params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -61,8 +61,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
+
+# The law's compiled kernels (at every control step for simulated days: as numpy on 3-vectors
+# it cost tens of microseconds, compiled well under one) live in awareness.onboard.kernels,
+# beside the flight software's control-step kernel that calls the same arithmetic (numba's
+# cache keys a kernel on its own source file: see that module). They are unchecked (the public
+# methods here validate their inputs) and write into arrays they are handed. Re-exported here.
+from awareness.onboard.kernels import tracking_errors_kernel, tracking_torque_kernel
 
 
 def _mat3(name: str, x) -> np.ndarray:
@@ -101,109 +107,6 @@ def _vec(name: str, x, n: int, what: str) -> np.ndarray:
     if a.shape != (n,) or not all(map(math.isfinite, a.tolist())):
         raise ValueError(f"{name} must be a finite {what}, got {x!r}")
     return a
-
-
-# --- compiled kernels ---------------------------------------------------------------------
-# The law runs at every control step for simulated days: as numpy on 3-vectors (about 1 us a
-# call) it cost tens of microseconds, as plain Python floats about 9 us; compiled it is well
-# under a microsecond. The kernels are unchecked (the public methods validate their inputs) and
-# write into arrays they are handed. awareness.onboard.flight_software fuses a copy of this law
-# into its control-step kernel (a numba kernel calling another module's kernels is not
-# re-cached when that module changes); tests/test_fsw_kernels.py pins the two together.
-
-
-@numba.njit(cache=True)
-def tracking_errors_kernel(q, w, q_ref, w_ref, wdot_ref, lam, out):
-    """Error coordinates of the law (module docstring) into ``out`` (5, 3): rows ``e``,
-    ``omega_e``, ``s``, ``omega_r``, ``omega_r_dot`` (body axes; rad, rad/s, rad/s^2).
-
-    ``q``, ``q_ref``: (4,) scalar-last ``q_i_b``; ``w``, ``w_ref``, ``wdot_ref``: (3,) body
-    rates [rad/s] and reference acceleration [rad/s^2] (reference body axes); ``lam`` [1/s].
-    Raises ValueError when the error quaternion has no direction (non-unit inputs)."""
-    x, y, z, w0 = q[0], q[1], q[2], q[3]
-    a, b, c, d = q_ref[0], q_ref[1], q_ref[2], q_ref[3]
-    w1, w2, w3 = w[0], w[1], w[2]
-    r1, r2, r3 = w_ref[0], w_ref[1], w_ref[2]
-    d1, d2, d3 = wdot_ref[0], wdot_ref[1], wdot_ref[2]
-    # q_e = conj(q_ref) (x) q  (Hamilton, scalar last), normalised with q_s >= 0.
-    pa, pb, pc, pd = -a, -b, -c, d
-    ex = pd * x + w0 * pa + pb * z - pc * y
-    ey = pd * y + w0 * pb + pc * x - pa * z
-    ez = pd * z + w0 * pc + pa * y - pb * x
-    es = pd * w0 - pa * x - pb * y - pc * z
-    n = math.sqrt(ex * ex + ey * ey + ez * ez + es * es)
-    if not n > 1e-12 or not math.isfinite(n):
-        raise ValueError("q_i_b and q_ref_i_b must be unit quaternions")
-    if es < 0.0:
-        n = -n
-    ex, ey, ez, es = ex / n, ey / n, ez / n, es / n
-    # Rotation vector e = log(q_e) (angle in [0, pi]).
-    sh = math.sqrt(ex * ex + ey * ey + ez * ez)
-    k = 2.0 if sh < 1e-12 else 2.0 * math.atan2(sh, es) / sh
-    e1, e2, e3 = k * ex, k * ey, k * ez
-    ang = sh * k
-    # R_e^T v (reference axes -> body axes) = v + 2 q_v x (q_v x v) - 2 q_s (q_v x v).
-    t1 = ey * r3 - ez * r2
-    t2 = ez * r1 - ex * r3
-    t3 = ex * r2 - ey * r1
-    wd1 = r1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
-    wd2 = r2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
-    wd3 = r3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
-    t1 = ey * d3 - ez * d2
-    t2 = ez * d1 - ex * d3
-    t3 = ex * d2 - ey * d1
-    a1 = d1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
-    a2 = d2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
-    a3 = d3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
-    we1, we2, we3 = w1 - wd1, w2 - wd2, w3 - wd3
-    # G(e) w_e = w_e + 1/2 e x w_e + c e x (e x w_e).
-    if ang < 1e-4:
-        cg = 1.0 / 12.0 + ang * ang / 720.0
-    else:
-        cg = 1.0 / (ang * ang) - (1.0 + math.cos(ang)) / (2.0 * ang * math.sin(ang))
-    c1 = e2 * we3 - e3 * we2
-    c2 = e3 * we1 - e1 * we3
-    c3 = e1 * we2 - e2 * we1
-    g1 = we1 + 0.5 * c1 + cg * (e2 * c3 - e3 * c2)
-    g2 = we2 + 0.5 * c2 + cg * (e3 * c1 - e1 * c3)
-    g3 = we3 + 0.5 * c3 + cg * (e1 * c2 - e2 * c1)
-    out[0, 0], out[0, 1], out[0, 2] = e1, e2, e3
-    out[1, 0], out[1, 1], out[1, 2] = we1, we2, we3
-    out[2, 0], out[2, 1], out[2, 2] = we1 + lam * e1, we2 + lam * e2, we3 + lam * e3
-    out[3, 0], out[3, 1], out[3, 2] = wd1 - lam * e1, wd2 - lam * e2, wd3 - lam * e3
-    out[4, 0] = a1 + (wd2 * w3 - wd3 * w2) - lam * g1
-    out[4, 1] = a2 + (wd3 * w1 - wd1 * w3) - lam * g2
-    out[4, 2] = a3 + (wd1 * w2 - wd2 * w1) - lam * g3
-
-
-@numba.njit(cache=True)
-def tracking_torque_kernel(q, w, h, q_ref, w_ref, wdot_ref, J, K, lam, u):
-    """Control torque of the law into ``u`` (3,) [N m, body axes]:
-    ``u = J omega_r_dot - (J omega + h) x omega_r - K s``.
-
-    Inputs as :func:`tracking_errors_kernel`, plus ``h`` (3,) the rotors' momentum with their
-    inertial axial rates [N m s] and ``J``, ``K`` (3, 3) [kg m^2, N m s]."""
-    err = np.empty((5, 3))
-    tracking_errors_kernel(q, w, q_ref, w_ref, wdot_ref, lam, err)
-    s1, s2, s3 = err[2, 0], err[2, 1], err[2, 2]
-    o1, o2, o3 = err[3, 0], err[3, 1], err[3, 2]
-    p1, p2, p3 = err[4, 0], err[4, 1], err[4, 2]
-    w1, w2, w3 = w[0], w[1], w[2]
-    H1 = J[0, 0] * w1 + J[0, 1] * w2 + J[0, 2] * w3 + h[0]
-    H2 = J[1, 0] * w1 + J[1, 1] * w2 + J[1, 2] * w3 + h[1]
-    H3 = J[2, 0] * w1 + J[2, 1] * w2 + J[2, 2] * w3 + h[2]
-    u[0] = (
-        J[0, 0] * p1 + J[0, 1] * p2 + J[0, 2] * p3 - (H2 * o3 - H3 * o2)
-        - (K[0, 0] * s1 + K[0, 1] * s2 + K[0, 2] * s3)
-    )  # fmt: skip
-    u[1] = (
-        J[1, 0] * p1 + J[1, 1] * p2 + J[1, 2] * p3 - (H3 * o1 - H1 * o3)
-        - (K[1, 0] * s1 + K[1, 1] * s2 + K[1, 2] * s3)
-    )  # fmt: skip
-    u[2] = (
-        J[2, 0] * p1 + J[2, 1] * p2 + J[2, 2] * p3 - (H1 * o2 - H2 * o1)
-        - (K[2, 0] * s1 + K[2, 1] * s2 + K[2, 2] * s3)
-    )  # fmt: skip
 
 
 def rotvec_kinematics_matrix(e: np.ndarray) -> np.ndarray:

@@ -23,7 +23,8 @@ Each control step (``FswConfig.control_s``):
    maximum speed (awareness.onboard.allocation); wing gimbal at its best angle to the Sun.
 
 Steps 3 to 5 (and the wing angle, the antenna's angle to Earth and the telemetry's error angles)
-run in one compiled call per step, :func:`control_step_kernel`; ``FlightSoftware(...,
+run in one compiled call per step, :func:`awareness.onboard.kernels.control_step_kernel`
+(re-exported here), which calls the models' own compiled arithmetic; ``FlightSoftware(...,
 compiled=False)`` runs them through the models' public functions instead (same commands, to
 rounding; the tests compare the two).
 """
@@ -33,26 +34,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
-from awareness.onboard import guidance as G
+from awareness.onboard import kernels as K
 from awareness.onboard.allocation import (
     Desaturation,
     ThrusterAllocator,
     WheelAllocator,
     allocate_actuators,
-    wheel_torques_kernel,
 )
 from awareness.onboard.control import TrackingController
 from awareness.onboard.estimation import link as L
 from awareness.onboard.executive import Executive, ExecutiveConfig, Mode
-from awareness.onboard.guidance import (
-    SLEW_STATE_SIZE,
-    EigenAxisSlew,
-    align_attitude,
-    slew_limits,
-)
+from awareness.onboard.guidance import EigenAxisSlew, align_attitude, slew_limits
+from awareness.onboard.kernels import control_step_kernel, wheel_torques_kernel
 from awareness.onboard.knowledge import Knowledge
 from awareness.onboard.navigation import TcmPlan, plan_tcm
 from awareness.onboard.pointing import (
@@ -505,330 +500,18 @@ def _tcm_record(plan: TcmPlan, t_s: float, flown: bool) -> dict:
 
 
 # --- the compiled control step ------------------------------------------------------------
-# At 1 Hz for simulated days the control step is the flight software's inner loop: through the
-# models' public functions (each validating its inputs, numpy on 3-vectors at about 1 us a call)
-# it cost some 150-250 us a step. control_step_kernel does the whole per-step arithmetic in one
-# compiled call, on arrays prepared once at construction (_ControlStepArrays): guidance
-# reference (EigenAxisSlew.reference, or the held target), rotor momentum
-# (sim.models.attitude.wheel_momentum_b with omega_b), the tracking law
-# (TrackingController.torque), the desaturation hysteresis and dumping torque and the wheel
-# allocation (awareness.onboard.allocation), the wing angle (best_wing_angle_rad of the Sun in
-# body axes), the antenna's angle to Earth, and the two error angles of the telemetry.
-#
-# The helpers below are copies of those models' kernels (awareness.onboard.guidance, .control,
-# .allocation, .pointing; sim.models.quaternion in scalar form), not calls to them: numba caches
-# a kernel by its own source file only, so a kernel calling another module's kernels would run
-# stale code from its cache after that module changed. tests/test_fsw_kernels.py pins each copy
-# and the whole step to the models' public functions (FlightSoftware(compiled=False) is the
-# unfused path through them).
-
-# Layout of _ControlStepArrays.cfg (float64): gains, limits, then per-rotor and per-wing data.
-_C_LAMBDA, _C_J, _C_K, _C_TAU_MAX, _C_SPEED_MAX, _C_WHEEL_INERTIA = 0, 1, 10, 19, 20, 21
-_C_DESAT, _C_WING_TOL, _C_ANTENNA, _C_ROTOR_INERTIA = 22, 29, 30, 33  # desat: Desaturation._params
-# Layout of the EigenAxisSlew state (awareness.onboard.guidance.SLEW_*; copied, see above).
-_S_T0, _S_ANGLE, _S_ACCEL, _S_T_ACC, _S_T_COAST, _S_PEAK = 0, 1, 2, 3, 4, 5
-_S_DURATION, _S_END_TOL, _S_Q0, _S_AXIS, _S_Q_TARGET = 6, 7, 8, 12, 15
-
-
-@numba.njit(cache=True)
-def _qnormalize(x, y, z, w):
-    """Q.normalize (copy of guidance._qnormalize): unit, w >= 0, tie-break at w == 0."""
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if w < 0.0:
-        n = -n
-    elif w == 0.0:
-        first = x if x != 0.0 else (y if y != 0.0 else z)
-        if first < 0.0:
-            n = -n
-    return x / n, y / n, z / n, w / n
-
-
-@numba.njit(cache=True)
-def _angle_between(px, py, pz, pw, qx, qy, qz, qw):
-    """Q.angle_between [rad] (the properising sign of Q.normalize cannot change it)."""
-    n = math.sqrt(px * px + py * py + pz * pz + pw * pw)
-    px, py, pz, pw = -px / n, -py / n, -pz / n, pw / n  # conj(normalize(p))
-    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
-    dx = pw * qx + qw * px + py * qz - pz * qy
-    dy = pw * qy + qw * py + pz * qx - px * qz
-    dz = pw * qz + qw * pz + px * qy - py * qx
-    dw = pw * qw - px * qx - py * qy - pz * qz
-    return 2.0 * math.atan2(math.sqrt(dx * dx + dy * dy + dz * dz), abs(dw))
-
-
-@numba.njit(cache=True)
-def _slew_reference(s, t_s):
-    """EigenAxisSlew.reference (copy of guidance.slew_profile_kernel and slew_reference_kernel):
-    q_ref (4), omega_ref (3), omega_dot_ref (3) as one tuple."""
-    t = t_s - s[_S_T0]
-    a, ta, tc, wp, angle = s[_S_ACCEL], s[_S_T_ACC], s[_S_T_COAST], s[_S_PEAK], s[_S_ANGLE]
-    if t <= 0.0 or angle == 0.0:
-        theta, rate, accel = 0.0, 0.0, 0.0
-    elif t < ta:
-        theta, rate, accel = 0.5 * a * t * t, a * t, a
-    elif t < ta + tc:
-        theta, rate, accel = 0.5 * a * ta * ta + wp * (t - ta), wp, 0.0
-    else:
-        r = s[_S_DURATION] - t
-        if r > s[_S_END_TOL]:
-            theta, rate, accel = angle - 0.5 * a * r * r, a * r, -a
-        else:
-            theta, rate, accel = angle, 0.0, 0.0
-    ex, ey, ez = s[_S_AXIS], s[_S_AXIS + 1], s[_S_AXIS + 2]
-    if theta >= angle:
-        qx, qy = s[_S_Q_TARGET], s[_S_Q_TARGET + 1]
-        qz, qw = s[_S_Q_TARGET + 2], s[_S_Q_TARGET + 3]
-    else:
-        x, y, z = theta * ex, theta * ey, theta * ez
-        ang = math.sqrt(x * x + y * y + z * z)
-        if ang < 1e-8:
-            bx, by, bz, bw = _qnormalize(0.5 * x, 0.5 * y, 0.5 * z, 1.0 - ang * ang / 8.0)
-        else:
-            sa = math.sin(0.5 * ang) / ang
-            bx, by, bz, bw = sa * x, sa * y, sa * z, math.cos(0.5 * ang)
-        px, py, pz, pw = s[_S_Q0], s[_S_Q0 + 1], s[_S_Q0 + 2], s[_S_Q0 + 3]
-        qx, qy, qz, qw = _qnormalize(
-            pw * bx + bw * px + py * bz - pz * by,
-            pw * by + bw * py + pz * bx - px * bz,
-            pw * bz + bw * pz + px * by - py * bx,
-            pw * bw - px * bx - py * by - pz * bz,
-        )
-    return (
-        qx, qy, qz, qw,
-        rate * ex, rate * ey, rate * ez,
-        accel * ex, accel * ey, accel * ez,
-    )  # fmt: skip
-
-
-@numba.njit(cache=True)
-def _tracking_torque(q, w1, w2, w3, h1, h2, h3, a, b, c, d, r1, r2, r3, d1, d2, d3, cfg):
-    """TrackingController.torque (copy of control.tracking_errors_kernel and
-    tracking_torque_kernel) for the attitude ``q`` (4,), rate ``w``, rotor momentum ``h`` and the
-    reference ``q_ref = (a, b, c, d)``, ``omega_ref = r``, ``omega_dot_ref = d``; J, K, lambda
-    from ``cfg``. Returns u (3)."""
-    x, y, z, w0 = q[0], q[1], q[2], q[3]
-    pa, pb, pc, pd = -a, -b, -c, d
-    ex = pd * x + w0 * pa + pb * z - pc * y
-    ey = pd * y + w0 * pb + pc * x - pa * z
-    ez = pd * z + w0 * pc + pa * y - pb * x
-    es = pd * w0 - pa * x - pb * y - pc * z
-    n = math.sqrt(ex * ex + ey * ey + ez * ez + es * es)
-    if not n > 1e-12 or not math.isfinite(n):
-        raise ValueError("q_i_b and q_ref_i_b must be unit quaternions")
-    if es < 0.0:
-        n = -n
-    ex, ey, ez, es = ex / n, ey / n, ez / n, es / n
-    sh = math.sqrt(ex * ex + ey * ey + ez * ez)
-    k = 2.0 if sh < 1e-12 else 2.0 * math.atan2(sh, es) / sh
-    e1, e2, e3 = k * ex, k * ey, k * ez
-    ang = sh * k
-    t1 = ey * r3 - ez * r2
-    t2 = ez * r1 - ex * r3
-    t3 = ex * r2 - ey * r1
-    wd1 = r1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
-    wd2 = r2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
-    wd3 = r3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
-    t1 = ey * d3 - ez * d2
-    t2 = ez * d1 - ex * d3
-    t3 = ex * d2 - ey * d1
-    a1 = d1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
-    a2 = d2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
-    a3 = d3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
-    we1, we2, we3 = w1 - wd1, w2 - wd2, w3 - wd3
-    lam = cfg[_C_LAMBDA]
-    if ang < 1e-4:
-        cg = 1.0 / 12.0 + ang * ang / 720.0
-    else:
-        cg = 1.0 / (ang * ang) - (1.0 + math.cos(ang)) / (2.0 * ang * math.sin(ang))
-    c1 = e2 * we3 - e3 * we2
-    c2 = e3 * we1 - e1 * we3
-    c3 = e1 * we2 - e2 * we1
-    g1 = we1 + 0.5 * c1 + cg * (e2 * c3 - e3 * c2)
-    g2 = we2 + 0.5 * c2 + cg * (e3 * c1 - e1 * c3)
-    g3 = we3 + 0.5 * c3 + cg * (e1 * c2 - e2 * c1)
-    s1, s2, s3 = we1 + lam * e1, we2 + lam * e2, we3 + lam * e3
-    o1, o2, o3 = wd1 - lam * e1, wd2 - lam * e2, wd3 - lam * e3
-    p1 = a1 + (wd2 * w3 - wd3 * w2) - lam * g1
-    p2 = a2 + (wd3 * w1 - wd1 * w3) - lam * g2
-    p3 = a3 + (wd1 * w2 - wd2 * w1) - lam * g3
-    J = cfg[_C_J : _C_J + 9]
-    K = cfg[_C_K : _C_K + 9]
-    H1 = J[0] * w1 + J[1] * w2 + J[2] * w3 + h1
-    H2 = J[3] * w1 + J[4] * w2 + J[5] * w3 + h2
-    H3 = J[6] * w1 + J[7] * w2 + J[8] * w3 + h3
-    return (
-        J[0] * p1 + J[1] * p2 + J[2] * p3 - (H2 * o3 - H3 * o2)
-        - (K[0] * s1 + K[1] * s2 + K[2] * s3),
-        J[3] * p1 + J[4] * p2 + J[5] * p3 - (H3 * o1 - H1 * o3)
-        - (K[3] * s1 + K[4] * s2 + K[5] * s3),
-        J[6] * p1 + J[7] * p2 + J[8] * p3 - (H1 * o2 - H2 * o1)
-        - (K[6] * s1 + K[7] * s2 + K[8] * s3),
-    )  # fmt: skip
-
-
-# One explicit signature, compiled (or loaded from the cache) at import: read-only, any-layout
-# arrays for every input, so that whatever arrays a knowledge source hands over (the estimators'
-# are partly read-only) convert to it instead of compiling another specialisation of the largest
-# kernel; ``out`` is written.
-_RO1 = numba.types.Array(numba.types.float64, 1, "A", readonly=True)
-_RO2 = numba.types.Array(numba.types.float64, 2, "A", readonly=True)
-_B, _F8, _I8 = numba.types.boolean, numba.types.float64, numba.types.int64
-_CONTROL_STEP_SIG = numba.types.Tuple((_B, _F8, _F8, _F8, _F8))(
-    _F8, _RO1, _RO1, _RO1, _RO1, _RO1, _RO1, _B, _RO1, _B, _RO1, _RO2, _I8, _I8,
-    numba.types.Array(numba.types.float64, 1, "C"),
-)  # fmt: skip
-
-
-@numba.njit(_CONTROL_STEP_SIG, cache=True)
-def control_step_kernel(
-    t_s,
-    q,
-    w,
-    speeds,
-    r_sc_sun_i,
-    r_earth_sun_i,
-    slew,
-    has_slew,
-    q_target,
-    desat_active,
-    cfg,
-    geom,
-    n_rotors,
-    n_wings,
-    out,
-):
-    """One control step's arithmetic (see the section comment); unchecked.
-
-    Knowledge: ``t_s`` [s], ``q`` (4,) ``q_i_b`` scalar last, ``w`` (3,) body rate [rad/s],
-    ``speeds`` (n,) wheel speeds relative to the body [rad/s], ``r_sc_sun_i`` and
-    ``r_earth_sun_i`` (3,) [m] (inertial). Guidance: ``slew`` the EigenAxisSlew state (used
-    while ``has_slew`` and the slew has not ended), else the held ``q_target`` (4,).
-    ``desat_active``: the hysteresis state. ``cfg``, ``geom``, ``n_rotors``, ``n_wings``: the
-    _ControlStepArrays.
-
-    Writes ``out`` (6 + n): the control torque ``u_b`` [N m, body], the desaturation torque
-    request [N m, body] (when the desaturation is active) and the wheel motor torques [N m]
-    (when it is not: with the thrusters firing the wheels take ``u_b`` minus what the
-    thrusters achieve, allocated by the caller). Returns ``(desat_active, wing_angle_rad,
-    pointing_error_rad, tracking_error_rad, cos_antenna_earth)``; the wing angle and the
-    cosine are NaN when the Sun or Earth direction is undefined (zero vector).
-    """
-    n = speeds.shape[0]
-    # 1. Guidance: the slew's reference while it lasts, else the held target at rest.
-    if has_slew and not slew[_S_DURATION] - (t_s - slew[_S_T0]) <= slew[_S_END_TOL]:
-        ref = _slew_reference(slew, t_s)
-    else:
-        ref = (
-            q_target[0], q_target[1], q_target[2], q_target[3],
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-        )  # fmt: skip
-    # 2. Rotor momentum with inertial axial rates (wheel_momentum_b with omega_b): the body's
-    # rotors (wheels, then locked wings at zero relative speed), h = sum I_r a_r (a_r . w + s_r).
-    w1, w2, w3 = w[0], w[1], w[2]
-    h1 = h2 = h3 = 0.0
-    r0 = 2 * n
-    for r in range(n_rotors):
-        a0, a1, a2 = geom[r0 + r, 0], geom[r0 + r, 1], geom[r0 + r, 2]
-        sr = (speeds[r] if r < n else 0.0) + (a0 * w1 + a1 * w2 + a2 * w3)
-        ir = cfg[_C_ROTOR_INERTIA + r]
-        h1 += a0 * ir * sr
-        h2 += a1 * ir * sr
-        h3 += a2 * ir * sr
-    # 3. Tracking law.
-    u1, u2, u3 = _tracking_torque(
-        q, w1, w2, w3, h1, h2, h3, ref[0], ref[1], ref[2], ref[3],
-        ref[4], ref[5], ref[6], ref[7], ref[8], ref[9], cfg,
-    )  # fmt: skip
-    out[0], out[1], out[2] = u1, u2, u3
-    # 4. Desaturation hysteresis (allocation.desat_update_kernel) and dumping torque
-    # (desat_torque_kernel); wheel allocation (wheel_torques_kernel) when the thrusters are off.
-    I_w, lim = cfg[_C_WHEEL_INERTIA], cfg[_C_SPEED_MAX]
-    start, stop = cfg[_C_DESAT], cfg[_C_DESAT + 1]
-    gain, t_max = cfg[_C_DESAT + 2], cfg[_C_DESAT + 3]
-    ht1, ht2, ht3 = cfg[_C_DESAT + 4], cfg[_C_DESAT + 5], cfg[_C_DESAT + 6]
-    m1 = m2 = m3 = 0.0  # A w
-    for i in range(n):
-        m1 += geom[n + i, 0] * speeds[i]
-        m2 += geom[n + i, 1] * speeds[i]
-        m3 += geom[n + i, 2] * speeds[i]
-    if not desat_active:
-        peak = 0.0
-        for i in range(n):
-            peak = max(peak, abs(speeds[i]))
-        active = peak > start * lim
-    else:
-        e1, e2, e3 = I_w * m1 - ht1, I_w * m2 - ht2, I_w * m3 - ht3
-        peak = 0.0
-        for i in range(n):
-            peak = max(peak, abs((geom[i, 0] * e1 + geom[i, 1] * e2 + geom[i, 2] * e3) / I_w))
-        active = not peak < stop * lim
-    if active:
-        T1, T2, T3 = -gain * (I_w * m1 - ht1), -gain * (I_w * m2 - ht2), -gain * (I_w * m3 - ht3)
-        tn = math.sqrt(T1 * T1 + T2 * T2 + T3 * T3)
-        if tn > t_max:
-            c = t_max / tn
-            T1, T2, T3 = T1 * c, T2 * c, T3 * c
-        out[3], out[4], out[5] = T1, T2, T3
-    else:
-        out[3] = out[4] = out[5] = 0.0
-        peak = 0.0
-        for i in range(n):
-            tau = -(geom[i, 0] * u1 + geom[i, 1] * u2 + geom[i, 2] * u3)
-            out[6 + i] = tau
-            peak = max(peak, abs(tau))
-        if peak > cfg[_C_TAU_MAX]:
-            scale = cfg[_C_TAU_MAX] / peak
-            for i in range(n):
-                out[6 + i] = out[6 + i] * scale
-    # 5. The Sun in body axes, R_i_b^T unit(-r_sc_sun_i), and the wings' best angle.
-    x, y, z, qw = q[0], q[1], q[2], q[3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = qw * x, qw * y, qw * z
-    R00, R01, R02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    R10, R11, R12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    R20, R21, R22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-    rn = math.sqrt(r_sc_sun_i[0] ** 2 + r_sc_sun_i[1] ** 2 + r_sc_sun_i[2] ** 2)
-    v0, v1, v2 = -r_sc_sun_i[0] / rn, -r_sc_sun_i[1] / rn, -r_sc_sun_i[2] / rn
-    b0 = R00 * v0 + R10 * v1 + R20 * v2
-    b1 = R01 * v0 + R11 * v1 + R21 * v2
-    b2 = R02 * v0 + R12 * v1 + R22 * v2
-    bn = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    wing = math.nan
-    if bn > 0.0 and math.isfinite(bn):  # best_wing_angle_kernel
-        b0, b1, b2 = b0 / bn, b1 / bn, b2 / bn
-        wa = wb = 0.0
-        ga, gb, jw = 2 * n + n_rotors, 2 * n + n_rotors + n_wings, _C_ROTOR_INERTIA + n_rotors
-        for j in range(n_wings):
-            wj = cfg[jw + j]
-            wa += wj * (geom[ga + j, 0] * b0 + geom[ga + j, 1] * b1 + geom[ga + j, 2] * b2)
-            wb += wj * (geom[gb + j, 0] * b0 + geom[gb + j, 1] * b1 + geom[gb + j, 2] * b2)
-        wing = 0.0 if math.hypot(wa, wb) <= cfg[_C_WING_TOL] else math.atan2(wb, wa)
-    # 6. The antenna boresight's cosine to Earth (R_i_b antenna_b . unit(r_earth - r_sc)).
-    ab0, ab1, ab2 = cfg[_C_ANTENNA], cfg[_C_ANTENNA + 1], cfg[_C_ANTENNA + 2]
-    e0 = r_earth_sun_i[0] - r_sc_sun_i[0]
-    e1 = r_earth_sun_i[1] - r_sc_sun_i[1]
-    e2 = r_earth_sun_i[2] - r_sc_sun_i[2]
-    en = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    cos_beam = math.nan
-    if en > 0.0 and math.isfinite(en):
-        cos_beam = (
-            (R00 * ab0 + R01 * ab1 + R02 * ab2) * (e0 / en)
-            + (R10 * ab0 + R11 * ab1 + R12 * ab2) * (e1 / en)
-            + (R20 * ab0 + R21 * ab1 + R22 * ab2) * (e2 / en)
-        )
-    # 7. Telemetry: the angles to the mode's target and to the guidance reference.
-    perr = _angle_between(x, y, z, qw, q_target[0], q_target[1], q_target[2], q_target[3])
-    terr = _angle_between(x, y, z, qw, ref[0], ref[1], ref[2], ref[3])
-    return active, wing, perr, terr, cos_beam
+# control_step_kernel (awareness.onboard.kernels) does the per-step arithmetic of steps 3 to 5
+# in one compiled call, on the arrays made here once from the design. It calls the models' own
+# kernels and their scalar forms (all in that module, for numba's cache: see its docstring);
+# tests/test_fsw_kernels.py pins it to the unfused path (FlightSoftware(compiled=False), through
+# the models' public functions).
 
 
 class _ControlStepArrays:
-    """The constant arrays of :func:`control_step_kernel`, made once from the design (writable
-    float64, so that the kernel has one signature; see awareness.onboard.control).
+    """The constant arrays of :func:`control_step_kernel`, made once from the design (writable,
+    C-contiguous float64: the kernel's signature takes them so; see awareness.onboard.kernels).
 
-    ``cfg`` (_C_* layout): lambda, J, K (row-major) of the controller; the wheels' torque and
+    ``cfg`` (kernels.CFG_* layout): lambda, J, K (row-major) of the controller; the wheels' torque and
     speed limits and axial inertia; the Desaturation's parameters; the wings' degeneracy
     threshold; the antenna boresight (body); the axial inertias of the body's rotors; the
     weights of the wings. ``geom`` (rows of 3): the wheels' A^+ (n rows), their axes (n), the
@@ -848,39 +531,24 @@ class _ControlStepArrays:
         # set (wheels, then wings) when the body has wings, so that h pairs with J_cm.
         rotors = body._free if body.n_wings else body._locked
         A_w, B_w, w_w, tol = wing_kernel_args(arrays)
-        self.n_rotors = len(rotors.inertia)
+        self.n_rotors = n_rotors = len(rotors.inertia)
         self.n_wings = len(w_w)
-        self.cfg = np.concatenate(
-            [
-                [controller.lambda_per_s],
-                np.asarray(controller.J_b, dtype=float).reshape(-1),
-                np.asarray(controller.K_nms, dtype=float).reshape(-1),
-                [wheels.max_torque_nm, wheels.max_speed_rad_s, wheels.wheel_inertia_kg_m2],
-                desat._params,
-                [tol],
-                np.asarray(antenna_b, dtype=float).reshape(3),
-                rotors.inertia,
-                w_w,
-            ]
-        ).astype(float)
+        cfg = np.empty(K.CFG_ROTOR_INERTIA + n_rotors + self.n_wings)
+        cfg[K.CFG_LAMBDA] = controller.lambda_per_s
+        cfg[K.CFG_J : K.CFG_J + 9] = np.asarray(controller.J_b, dtype=float).reshape(-1)
+        cfg[K.CFG_K : K.CFG_K + 9] = np.asarray(controller.K_nms, dtype=float).reshape(-1)
+        cfg[K.CFG_TAU_MAX] = wheels.max_torque_nm
+        cfg[K.CFG_SPEED_MAX] = wheels.max_speed_rad_s
+        cfg[K.CFG_WHEEL_INERTIA] = wheels.wheel_inertia_kg_m2
+        cfg[K.CFG_DESAT : K.CFG_DESAT + K.DESAT_PARAMS_SIZE] = desat._params
+        cfg[K.CFG_WING_TOL] = tol
+        cfg[K.CFG_ANTENNA : K.CFG_ANTENNA + 3] = np.asarray(antenna_b, dtype=float).reshape(3)
+        cfg[K.CFG_ROTOR_INERTIA : K.CFG_ROTOR_INERTIA + n_rotors] = rotors.inertia
+        cfg[K.CFG_ROTOR_INERTIA + n_rotors :] = w_w
+        self.cfg = cfg
         self.geom = np.ascontiguousarray(
             np.vstack([wheels.A_pinv, wheels.axes_b, rotors.axes.reshape(-1, 3), A_w, B_w]),
             dtype=float,
         )
         self.out = np.empty(6 + wheels.n)
-        self.no_slew = np.zeros(SLEW_STATE_SIZE)  # the slew argument when there is none
-
-
-# The kernel reads the slew state with its own copy of the layout (a global's value is compiled
-# into the cached kernel): refuse to run if guidance's layout has moved.
-if (_S_T0, _S_ANGLE, _S_ACCEL, _S_T_ACC, _S_T_COAST, _S_PEAK, _S_DURATION, _S_END_TOL) != (
-    G.SLEW_T0,
-    G.SLEW_ANGLE,
-    G.SLEW_ACCEL,
-    G.SLEW_T_ACC,
-    G.SLEW_T_COAST,
-    G.SLEW_PEAK,
-    G.SLEW_DURATION,
-    G.SLEW_END_TOL,
-) or (_S_Q0, _S_AXIS, _S_Q_TARGET) != (G.SLEW_Q0, G.SLEW_AXIS, G.SLEW_Q_TARGET):
-    raise ImportError("flight_software: the slew state layout differs from onboard.guidance")
+        self.no_slew = np.zeros(K.SLEW_STATE_SIZE)  # the slew argument when there is none

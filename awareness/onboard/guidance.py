@@ -29,13 +29,32 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
+# The compiled kernels (the slew reference, at every control step while a slew lasts, and the
+# TRIAD attitude, at every executive step; unchecked: the public functions here validate) and
+# the slew state's layout live in awareness.onboard.kernels, beside the flight software's
+# control-step kernel that calls them (numba's cache keys a kernel on its own source file: see
+# that module). Re-exported here, where they were.
+from awareness.onboard.kernels import (
+    SLEW_ACCEL,
+    SLEW_ANGLE,
+    SLEW_AXIS,
+    SLEW_DURATION,
+    SLEW_END_TOL,
+    SLEW_PEAK,
+    SLEW_Q0,
+    SLEW_Q_TARGET,
+    SLEW_STATE_SIZE,
+    SLEW_T0,
+    SLEW_T_ACC,
+    SLEW_T_COAST,
+    align_attitude_kernel,
+    slew_profile_kernel,
+    slew_reference_kernel,
+)
 from sim.models import quaternion as Q
 from sim.models.frames import unit
-
-_PARALLEL_SIN_TOL = 1e-9
 
 
 def _vec3(name: str, x) -> np.ndarray:
@@ -60,178 +79,6 @@ def _positive(name: str, x: float) -> float:
     if not math.isfinite(v) or v <= 0.0:
         raise ValueError(f"{name} must be finite and > 0, got {x!r}")
     return v
-
-
-# --- compiled kernels ---------------------------------------------------------------------
-# The slew reference is evaluated at every control step while a slew lasts (hours of a day),
-# and the SCIENCE target (align_attitude) at every executive step: as numpy and scipy on
-# 3-vectors they cost some 6 us and 250 us a call. The kernels are unchecked: the public
-# functions validate once. The quaternion arithmetic is sim.models.quaternion's (multiply,
-# from_rotvec, normalize with its tie-break) written out in scalar form, because a kernel cannot
-# call those Python functions; awareness.onboard.flight_software fuses a copy of the reference
-# into its control-step kernel (a numba kernel calling another module's kernels is not
-# re-cached when that module changes). tests/test_fsw_kernels.py pins them to the originals.
-
-#: Layout of EigenAxisSlew's kernel state (float64, see EigenAxisSlew._state).
-SLEW_T0 = 0  # start time [s]
-SLEW_ANGLE = 1  # slew angle [rad]
-SLEW_ACCEL = 2  # max_accel_rad_s2
-SLEW_T_ACC = 3  # t_acc_s
-SLEW_T_COAST = 4  # t_coast_s
-SLEW_PEAK = 5  # peak_rate_rad_s
-SLEW_DURATION = 6  # duration_s
-SLEW_END_TOL = 7  # _end_tol_s
-SLEW_Q0 = 8  # q0 (4)
-SLEW_AXIS = 12  # axis_b (3)
-SLEW_Q_TARGET = 15  # q_target (4)
-SLEW_STATE_SIZE = 19
-
-
-@numba.njit(cache=True)
-def _qnormalize(x, y, z, w):
-    """Q.normalize: unit, scalar part >= 0; at w == 0 the first non-zero vector component > 0."""
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if w < 0.0:
-        n = -n
-    elif w == 0.0:
-        first = x if x != 0.0 else (y if y != 0.0 else z)
-        if first < 0.0:
-            n = -n
-    return x / n, y / n, z / n, w / n
-
-
-@numba.njit(cache=True)
-def slew_profile_kernel(state, t_s):
-    """Angle [rad], rate [rad/s] and acceleration [rad/s^2] about the eigen-axis at ``t_s`` [s]
-    (EigenAxisSlew.profile) from the slew's ``state`` (SLEW_* layout)."""
-    t = t_s - state[SLEW_T0]
-    a, ta, tc, w = state[SLEW_ACCEL], state[SLEW_T_ACC], state[SLEW_T_COAST], state[SLEW_PEAK]
-    angle = state[SLEW_ANGLE]
-    if t <= 0.0 or angle == 0.0:
-        return 0.0, 0.0, 0.0
-    if t < ta:
-        return 0.5 * a * t * t, a * t, a
-    theta_acc = 0.5 * a * ta * ta
-    if t < ta + tc:
-        return theta_acc + w * (t - ta), w, 0.0
-    r = state[SLEW_DURATION] - t  # time to go
-    if r > state[SLEW_END_TOL]:
-        return angle - 0.5 * a * r * r, a * r, -a
-    return angle, 0.0, 0.0
-
-
-@numba.njit(cache=True)
-def slew_reference_kernel(state, t_s, out):
-    """EigenAxisSlew.reference at ``t_s`` [s] into ``out`` (10,): ``q_ref_i_b`` (4, scalar
-    last), ``omega_ref_b`` [rad/s] and ``omega_dot_ref_b`` [rad/s^2] (reference body axes)."""
-    theta, rate, accel = slew_profile_kernel(state, t_s)
-    ex, ey, ez = state[SLEW_AXIS], state[SLEW_AXIS + 1], state[SLEW_AXIS + 2]
-    if theta >= state[SLEW_ANGLE]:
-        for i in range(4):
-            out[i] = state[SLEW_Q_TARGET + i]
-    else:
-        # q0 (x) exp(theta e), normalised (Q.from_rotvec, Q.multiply, Q.normalize).
-        x, y, z = theta * ex, theta * ey, theta * ez
-        ang = math.sqrt(x * x + y * y + z * z)
-        if ang < 1e-8:
-            bx, by, bz, bw = _qnormalize(0.5 * x, 0.5 * y, 0.5 * z, 1.0 - ang * ang / 8.0)
-        else:
-            sa = math.sin(0.5 * ang) / ang
-            bx, by, bz, bw = sa * x, sa * y, sa * z, math.cos(0.5 * ang)
-        px, py = state[SLEW_Q0], state[SLEW_Q0 + 1]
-        pz, pw = state[SLEW_Q0 + 2], state[SLEW_Q0 + 3]
-        out[0], out[1], out[2], out[3] = _qnormalize(
-            pw * bx + bw * px + py * bz - pz * by,
-            pw * by + bw * py + pz * bx - px * bz,
-            pw * bz + bw * pz + px * by - py * bx,
-            pw * bw - px * bx - py * by - pz * bz,
-        )
-    out[4], out[5], out[6] = rate * ex, rate * ey, rate * ez
-    out[7], out[8], out[9] = accel * ex, accel * ey, accel * ez
-
-
-@numba.njit(cache=True)
-def _triad(p, s, M):
-    """Columns of ``M`` (3, 3): ``p``, ``t2 = p x s / |p x s|``, ``p x t2``; False when
-    ``|p x s| < _PARALLEL_SIN_TOL`` (np.cross's component order)."""
-    c0 = p[1] * s[2] - p[2] * s[1]
-    c1 = p[2] * s[0] - p[0] * s[2]
-    c2 = p[0] * s[1] - p[1] * s[0]
-    n = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-    if n < _PARALLEL_SIN_TOL:
-        return False
-    t0, t1, t2 = c0 / n, c1 / n, c2 / n
-    M[0, 0], M[1, 0], M[2, 0] = p[0], p[1], p[2]
-    M[0, 1], M[1, 1], M[2, 1] = t0, t1, t2
-    M[0, 2] = p[1] * t2 - p[2] * t1
-    M[1, 2] = p[2] * t0 - p[0] * t2
-    M[2, 2] = p[0] * t1 - p[1] * t0
-    return True
-
-
-@numba.njit(cache=True)
-def align_attitude_kernel(primary_b, primary_i, secondary_b, secondary_i, q):
-    """TRIAD attitude of :func:`align_attitude` into ``q`` (4,) (``q_i_b``, scalar last,
-    properised). Returns 0, or 10 + k / 20 + k when input k (0..3, in the order of the
-    arguments) is not finite / zero, 30 / 31 when the secondary is parallel to the primary in
-    body / inertial axes, 40 when ``R_i_b`` is not orthogonal to scipy's tolerance (the caller
-    then converts it with scipy, whose orthogonalisation this kernel does not do).
-
-    ``R_i_b = M_i M_b^T`` goes to a quaternion as scipy's Rotation.from_matrix does it (Markley
-    2008, "Unit quaternion from rotation matrix", JGCD 31(2): the largest of the diagonal and
-    the trace picks the formula), normalised, then Q.normalize'd."""
-    V = np.empty((4, 3))
-    given = (primary_b, primary_i, secondary_b, secondary_i)
-    for k in range(4):
-        v = given[k]
-        n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-        if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
-            return 10 + k
-        if not math.isfinite(n) or n == 0.0:
-            return 20 + k
-        for i in range(3):
-            V[k, i] = v[i] / n
-    Mb = np.empty((3, 3))
-    Mi = np.empty((3, 3))
-    if not _triad(V[0], V[2], Mb):
-        return 30
-    if not _triad(V[1], V[3], Mi):
-        return 31
-    R = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            R[r, c] = Mi[r, 0] * Mb[c, 0] + Mi[r, 1] * Mb[c, 1] + Mi[r, 2] * Mb[c, 2]
-    # scipy's test: R R^T close to I (atol 1e-12, rtol 1e-5); else it orthogonalises by SVD.
-    for r in range(3):
-        for c in range(3):
-            g = R[r, 0] * R[c, 0] + R[r, 1] * R[c, 1] + R[r, 2] * R[c, 2]
-            eye = 1.0 if r == c else 0.0
-            if not abs(g - eye) <= 1e-12 + 1e-5 * eye:
-                return 40
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    choice = 0
-    best = R[0, 0]
-    for i in range(1, 3):
-        if R[i, i] > best:
-            choice, best = i, R[i, i]
-    if tr > best:
-        choice = 3
-    if choice != 3:
-        i = choice
-        j = (i + 1) % 3
-        k = (j + 1) % 3
-        q[i] = 1.0 - tr + 2.0 * R[i, i]
-        q[j] = R[j, i] + R[i, j]
-        q[k] = R[k, i] + R[i, k]
-        q[3] = R[k, j] - R[j, k]
-    else:
-        q[0] = R[2, 1] - R[1, 2]
-        q[1] = R[0, 2] - R[2, 0]
-        q[2] = R[1, 0] - R[0, 1]
-        q[3] = 1.0 + tr
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    q[0], q[1], q[2], q[3] = _qnormalize(q[0] / n, q[1] / n, q[2] / n, q[3] / n)
-    return 0
 
 
 @dataclass(frozen=True)
@@ -298,11 +145,18 @@ class EigenAxisSlew:
         s(self, "t_coast_s", t_coast)
         s(self, "peak_rate_rad_s", peak)
         s(self, "duration_s", 2.0 * t_acc + t_coast)
-        state = np.empty(SLEW_STATE_SIZE)
-        state[:SLEW_Q0] = (t0, angle, a_max, t_acc, t_coast, peak, self.duration_s, self._end_tol_s)
-        state[SLEW_Q0:SLEW_AXIS] = q0
-        state[SLEW_AXIS:SLEW_Q_TARGET] = axis
-        state[SLEW_Q_TARGET:] = qt  # writable, as every kernel argument (see control.py)
+        state = np.empty(SLEW_STATE_SIZE)  # writable and C-contiguous, as the kernels take it
+        state[SLEW_T0] = t0
+        state[SLEW_ANGLE] = angle
+        state[SLEW_ACCEL] = a_max
+        state[SLEW_T_ACC] = t_acc
+        state[SLEW_T_COAST] = t_coast
+        state[SLEW_PEAK] = peak
+        state[SLEW_DURATION] = self.duration_s
+        state[SLEW_END_TOL] = self._end_tol_s
+        state[SLEW_Q0 : SLEW_Q0 + 4] = q0
+        state[SLEW_AXIS : SLEW_AXIS + 3] = axis
+        state[SLEW_Q_TARGET : SLEW_Q_TARGET + 4] = qt
         s(self, "_state", state)
 
     def profile(self, t_s: float) -> tuple[float, float, float]:

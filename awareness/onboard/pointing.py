@@ -39,11 +39,16 @@ import functools
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from scipy.optimize import minimize
 
 from awareness.onboard.guidance import align_attitude
+
+# The wing angle is compiled (the wings are commanded at every control step: as numpy on
+# 3-vectors it cost about 15 us a call): awareness.onboard.kernels holds it, beside the flight
+# software's control-step kernel that calls the same arithmetic (numba's cache keys a kernel on
+# its own source file: see that module). Unchecked: best_wing_angle_rad validates. Re-exported.
+from awareness.onboard.kernels import best_wing_angle_kernel
 from sim.models import quaternion as Q
 from sim.models.frames import unit
 from sim.models.power import SolarArrays
@@ -93,28 +98,6 @@ def wing_kernel_args(arrays: SolarArrays) -> tuple[np.ndarray, np.ndarray, np.nd
     A, B, _ = _wing_parts(arrays)
     w = np.array(arrays.aep_m2 * arrays.gimballed, dtype=float)
     return np.array(A), np.array(B), w, 1e-12 * max(1.0, float(np.sum(w)))
-
-
-# Compiled because the wings are commanded at every control step (as numpy on 3-vectors this
-# cost about 15 us a call). Unchecked: best_wing_angle_rad validates. The flight software's
-# control-step kernel has a copy (a numba kernel calling another module's kernels is not
-# re-cached when that module changes); tests/test_fsw_kernels.py pins both to the numpy form.
-@numba.njit(cache=True)
-def best_wing_angle_kernel(A, B, w, tol, u_sun_b):
-    """:func:`best_wing_angle_rad` for the :func:`wing_kernel_args` of the arrays and a finite
-    Sun direction ``u_sun_b`` (3,) in body axes (normalised here); NaN when it is zero."""
-    n = math.sqrt(u_sun_b[0] * u_sun_b[0] + u_sun_b[1] * u_sun_b[1] + u_sun_b[2] * u_sun_b[2])
-    if not n > 0.0 or not math.isfinite(n):
-        return math.nan
-    u0, u1, u2 = u_sun_b[0] / n, u_sun_b[1] / n, u_sun_b[2] / n
-    a = 0.0
-    b = 0.0
-    for j in range(w.shape[0]):  # w @ (A @ u), w @ (B @ u)
-        a += w[j] * (A[j, 0] * u0 + A[j, 1] * u1 + A[j, 2] * u2)
-        b += w[j] * (B[j, 0] * u0 + B[j, 1] * u1 + B[j, 2] * u2)
-    if math.hypot(a, b) <= tol:
-        return 0.0
-    return math.atan2(b, a)
 
 
 def best_wing_angle_rad(arrays: SolarArrays, u_sun_b: np.ndarray) -> float:
