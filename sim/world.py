@@ -68,7 +68,7 @@ class AttitudeHistory:
     def __init__(self, n_ticks: int) -> None:
         self.q_i_b = np.empty((n_ticks, 4))
         self.omega_b = np.empty((n_ticks, 3))
-        self.u_sun_b = np.empty((n_ticks, 3))  # the caller's (constant over a stretch)
+        self.u_sun_b = np.empty((n_ticks, 3))  # unit Sun direction, body axes (set by the caller)
 
 
 _NO_HISTORY = (np.empty((1, 4)), np.empty((1, 3)), -1)

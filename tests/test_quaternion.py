@@ -174,5 +174,5 @@ def test_multiply_rows_kernel_is_multiply_row_by_row_bit_for_bit():
     p, q = rng.standard_normal((50, 4)), rng.standard_normal(4)
     out = np.empty((50, 4))
     Q.multiply_rows_kernel(p, q, out)
-    assert out.tobytes() == Q.multiply_rows(p, q).tobytes()
-    assert out[7].tobytes() == Q.multiply(p[7], q).tobytes()
+    for j in range(len(p)):
+        assert out[j].tobytes() == Q.multiply(p[j], q).tobytes()

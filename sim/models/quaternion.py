@@ -93,17 +93,15 @@ def multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def multiply_rows(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """:func:`multiply` of each row of ``p`` (N, 4) by ``q`` (4,): the same expression, element
-    by element, so each row is bit for bit ``multiply(p[j], q)`` (sensor blocks, sigma points)."""
-    px, py, pz, pw = np.asarray(p, dtype=float).T
-    qx, qy, qz, qw = _floats(q)
-    return np.column_stack(
-        (
-            pw * qx + qw * px + py * qz - pz * qy,
-            pw * qy + qw * py + pz * qx - px * qz,
-            pw * qz + qw * pz + px * qy - py * qx,
-            pw * qw - px * qx - py * qy - pz * qz,
-        )
-    )
+    by element, so each row is bit for bit ``multiply(p[j], q)`` (sensor blocks, sigma points).
+    Checks its inputs once and runs :func:`multiply_rows_kernel`."""
+    p = np.ascontiguousarray(p, dtype=float)
+    q = np.ascontiguousarray(q, dtype=float).reshape(-1)
+    if p.ndim != 2 or p.shape[1] != 4 or q.shape != (4,):
+        raise ValueError(f"multiply_rows: expected (N, 4) and (4,), got {p.shape} and {q.shape}")
+    out = np.empty(p.shape)
+    multiply_rows_kernel(p, q, out)
+    return out
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
@@ -199,7 +197,8 @@ def from_rotvec(phi: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def multiply_rows_kernel(p: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
-    """:func:`multiply_rows` compiled into ``out`` (N, 4): the same expression row by row."""
+    """:func:`multiply` of each row of ``p`` (N, 4) by ``q`` (4,) into ``out`` (N, 4),
+    unchecked: the same expression row by row (the kernel behind :func:`multiply_rows`)."""
     qx, qy, qz, qw = q[0], q[1], q[2], q[3]
     for j in range(p.shape[0]):
         px, py, pz, pw = p[j, 0], p[j, 1], p[j, 2], p[j, 3]

@@ -122,7 +122,6 @@ class ScalarGroup:
         self._valid.setflags(write=False)
         self._sigma = np.array([s._sigma for s in members])
         self._lsb = np.array([s._lsb for s in members])
-        self._quantised = self._lsb > 0.0
         self._lo = np.array([-math.inf if s._lo is None else s._lo for s in members], float)
         self._hi = np.array([math.inf if s._hi is None else s._hi for s in members], float)
         self._t0 = members[0].t0_s
@@ -157,8 +156,7 @@ class ScalarGroup:
         """The fault inputs of every member as arrays (after any changed)."""
         vals = [i._values for i in self._inputs]
         col = lambda key: np.array([_scalar(v[key]) for v in vals])  # noqa: E731
-        self._ns = col("noise_scale")
-        self._noise_sigma = self._ns * self._sigma
+        self._noise_sigma = col("noise_scale") * self._sigma
         self._sf = col("scale_factor")
         self._bias = col("bias")
         self._drift = col("drift_rate")
@@ -167,7 +165,6 @@ class ScalarGroup:
         self._spike_mag = col("spike_magnitude")
         self._stuck = np.array([bool(v["stuck"]) for v in vals])
         self._dropout = col("dropout_prob")
-        self._any_stuck = bool(self._stuck.any())
         self._any_drop = bool((self._dropout > 0.0).any())
         self._versions = tuple(i.version for i in self._inputs)
 
