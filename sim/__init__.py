@@ -1,1 +1,5 @@
 """The truth world: physics models (sim.models), truth state and propagation, scenarios."""
+
+from sim import jit as _jit
+
+_jit.configure()  # before any kernel is defined: numba reads its cache directory then

@@ -1,0 +1,50 @@
+"""The kernels' cache directory (sim.jit): named by the hash of every module that can hold a
+kernel, so that a kernel calling another module's kernels never runs stale machine code."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from numba.core import config
+
+from sim import jit
+
+PROJECT = Path(__file__).resolve().parent.parent
+
+
+def test_every_module_using_numba_is_hashed():
+    hashed = set(jit.hashed_files())
+    users = [
+        p
+        for d in ("sim", "awareness", "faults")
+        for p in (PROJECT / d).rglob("*.py")
+        if "numba" in p.read_text()
+    ]
+    assert users, "no module uses numba?"
+    missing = [str(p.relative_to(PROJECT)) for p in users if p not in hashed]
+    assert not missing, f"modules with kernels outside sim.jit.HASHED: {missing}"
+
+
+def test_numba_caches_in_the_hashed_directory():
+    d = jit.cache_dir()
+    assert d is not None
+    assert config.CACHE_DIR == str(d)
+    assert d.name == jit.PREFIX + jit.source_hash()
+
+
+def test_a_change_to_any_hashed_module_changes_the_directory(tmp_path, monkeypatch):
+    for rel in jit.HASHED:
+        shutil.copytree(PROJECT / rel, tmp_path / rel, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(jit, "ROOT", tmp_path)
+    before = jit.source_hash()
+    assert len(before) == 16 and int(before, 16) >= 0
+    f = tmp_path / "sim" / "models" / "constants.py"  # a constant a kernel may freeze
+    f.write_text(f.read_text() + "\n# changed\n")
+    assert jit.source_hash() != before
+
+
+def test_unwritable_base_is_refused(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert not jit._writable(blocker / "sub")  # a path below a file cannot be made
