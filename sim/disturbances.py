@@ -40,7 +40,8 @@ class Disturbances:
         self.mass_cells = (
             design.mass_cells(GRAVITY_TORQUE_CELLS_PER_AXIS) if gravity_torque == "cuboid" else None
         )
-        self._srp = self._srp_nplate if srp == "nplate" else self._srp_cannonball
+        self.nplate = srp == "nplate"
+        self._srp = self._srp_nplate if self.nplate else self._srp_cannonball
         self._cannonball_cr = 1.0 + design.bus_reflectivity
         self._plates: S.Plates | None = None
         self._plates_angle = 0.0

@@ -44,6 +44,7 @@ from sim.models import attitude as A
 from sim.models import environment as E
 from sim.models import orbit as O
 from sim.models import quaternion as Q
+from sim.models import world_step as WS
 from sim.models.constants import AU_M, DAY_S, GM_SUN_M3_S2, J2000_JD
 from sim.models.design import SpacecraftDesign
 from sim.models.frames import unit
@@ -142,6 +143,8 @@ class World:
         self._sep_key: tuple | None = None
         self.state = self._initial_state()
         self.orbit = OrbitPropagator(self.ephemeris, self.gm_sb, self.soi_m, self.t0_s)
+        self._fused_args = self._pack_fused_args()
+        self._fused_out = np.zeros(WS.OUT_SIZE)
         self._srp_force_i = np.zeros(3)
         self._update_slow(first=True)  # the start's power state, for the first record row
         #: The first power step (the bus and batteries over [t0, t0 + power_s]) runs at the start
@@ -293,9 +296,12 @@ class World:
                 f"{len(history.q_i_b)} rows"
             )  # (the compiled loop writes them unchecked)
         while left > 0:
-            self._tick_events()
             m = min(left, self._ticks_to_next_event())
-            self._run_ticks(m, history, row)
+            if self._fused_args is not None and self._fused_due():
+                self._step_fused(m, history, row)
+            else:
+                self._tick_events()
+                self._run_ticks(m, history, row)
             left -= m
             row += m
 
@@ -382,6 +388,13 @@ class World:
             tau,
             *((history.q_i_b, history.omega_b, row) if history is not None else _NO_HISTORY),
         )
+        self._after_ticks(m, done)
+
+    def _after_ticks(self, m: int, done: int) -> None:
+        """What follows ``m`` attitude ticks (``done`` of them finite): the wing gimbal, the
+        propellant, the clock, the orbit's sync and the faults due at the new time."""
+        st = self.state
+        dt = self.clock.dt_s
         if done < m:
             raise ValueError(
                 f"attitude step produced a non-finite state at t = {self.clock.t_s + done * dt} s: "
@@ -414,6 +427,102 @@ class World:
         # actuators from the next step on.
         if self.injector is not None and self.injector.update(self.clock.elapsed_s):
             self.refresh_inputs()
+
+    # --- the fused second (sim.models.world_step) ---------------------------------------------
+
+    def _pack_fused_args(self) -> tuple | None:
+        """The design's side of :func:`sim.models.world_step.world_step_kernel`'s arguments (the
+        state's are read at each call), or None where the World's fidelity is one the kernel
+        leaves to the step-by-step path (the cannonball SRP)."""
+        dist, pw, wh, rs = self.disturbances, self.power, self.wheels, self._rotors
+        if not dist.nplate:
+            return None
+        c = dist.mass_cells
+        if c is None:
+            cells = (False, np.zeros((1, 3)), np.zeros(1), np.zeros((1, 3)), np.zeros(3))
+        else:
+            cells = (True, c.positions_b, c.radii2_m2, c.moments_kg_m, c.moment_sum_kg_m)
+        return (
+            (GM_SUN_M3_S2, self.gm_sb, *cells),
+            (pw.fidelity_power != "low",),
+            (pw.arrays_lf._geom, pw._apar, pw._cells, pw._thermal),
+            (pw._cos, pw._status, pw._converter_hf, pw._cpar, pw.load_ratings_w, pw.loads_on),
+            (pw._battery_hf, pw._bpar, pw._soc_tab, pw._ocv_tab, pw._capacity_scale),
+            (pw._voltage_offset, pw.throughput_ah),
+            (wh.limits_nm, wh.friction_nm_s_per_rad, wh.alive, wh.max_speed_rad_s),
+            (rs.J, rs.J_inv, rs.axes, rs.inertia),
+        )
+
+    def _fused_due(self) -> bool:
+        """Whether this tick starts with a power step that the fused kernel can take: no link
+        or orbit step at the same tick, the thrusters' cache valid, the SEP thruster idle."""
+        tick = self.clock.tick
+        return (
+            tick % self.k_power == 0
+            and (tick > 0 or self._first_power_step)
+            and tick % self.k_comms != 0
+            and tick % self.k_orbit != 0
+            and self._thruster_cache_key is self.cmd_thruster_forces_n
+            and self.cmd_sep_throttle == 0.0
+            and self._sep_power_w == 0.0
+            and self._sep_thrust_n == 0.0
+            and self._sep_supply_fraction == 1.0
+        )
+
+    def _step_fused(self, m: int, history: AttitudeHistory | None, row: int) -> None:
+        """The power step due now and ``m`` attitude ticks in one compiled call: the same
+        kernels in the same order as :meth:`_tick_events` and :meth:`_run_ticks`, so the same
+        bits. A stage the kernel refuses is finished on the step-by-step path, which raises the
+        model's own error (or takes an array's slow MPP solver)."""
+        st, pw = self.state, self.power
+        grav, hf, arr, bus, batt, batt2, whl, rot = self._fused_args
+        elapsed = self.clock.elapsed_s
+        age = pw.age_at_start_s + elapsed
+        dt_power = self.scenario.steps.power_s
+        # As _update_slow's (the SEP thruster idle: _sep_power_w is 0).
+        extra = (
+            self.wheels.power_w * len(self.wheels.components)
+            + self._sep_power_w
+            + (self.comms.transmitter_power_w if st.transmitting else 0.0)
+        )
+        plates = self.disturbances.plates(float(st.wing_angles_rad[0]))
+        f_srp, t_srp, t_dist, out = np.empty(3), np.empty(3), np.empty(3), self._fused_out
+        stage = WS.world_step_kernel(
+            m, self.clock.dt_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i,
+            st.r_sb_sun_i, st.mass_kg / self.design.wet_mass_kg, *grav,
+            plates.normals_b, plates.centers_b, plates.c_cross_n_m, plates.k_light_m2,
+            plates.k_specular_m2, plates.k_diffuse_m2, *hf, float(st.wing_angles_rad[0]), age,
+            *arr, st.array_power_w, st.array_voltage_v, st.array_current_a,
+            st.array_temperature_k, *bus, extra, dt_power, *batt, *batt2, st.battery_soc,
+            st.battery_polarization_v, st.battery_current_a, st.battery_voltage_v,
+            st.battery_capacity_wh, self.cmd_wheel_torques_nm, *whl, st.thruster_torque_b, *rot,
+            st.wheel_torques_nm,
+            *((history.q_i_b, history.omega_b, row) if history is not None else _NO_HISTORY),
+            st.u_sun_b, f_srp, t_srp, t_dist, out,
+        )  # fmt: skip
+        if stage == WS.STAGE_GEOMETRY:  # the checking path raises the reason
+            self._update_slow()
+            self._first_power_step = False
+            self._run_ticks(m, history, row)
+            return
+        (irradiance, p_in, p_loads, shortfall, bus_v, status, k, done) = out.tolist()
+        st.irradiance_w_m2 = irradiance
+        st.srp_force_i = self._srp_force_i = f_srp
+        st.srp_torque_b = t_srp
+        st.disturbance_torque_b = t_dist
+        self._first_power_step = False
+        if stage == WS.STAGE_ARRAYS:
+            pw._arrays_fallback(st, irradiance, age)
+            pw.step(st, dt_power, extra, elapsed)
+            self._run_ticks(m, history, row)
+            return
+        st.solar_power_w = p_in
+        st.load_power_w = p_loads
+        if stage == WS.STAGE_BUS:
+            pw._raise_step_error(st, int(status), int(k), p_in, p_loads, dt_power, age)
+        st.power_shortfall_w = shortfall
+        st.bus_voltage_v = bus_v
+        self._after_ticks(m, int(done))
 
     def run(self, duration_s: float, callback=None) -> None:
         """Step for ``duration_s`` (rounded to whole ticks); ``callback(world)`` after each tick

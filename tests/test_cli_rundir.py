@@ -158,7 +158,7 @@ def test_run_directory_has_ordinary_permissions(tmp_path):
 def test_a_directory_filled_during_the_run_keeps_the_run_beside_it(tmp_path, capsys, monkeypatch):
     """If --out gets files while simulating (another run, say), the computed run is not lost."""
     out = tmp_path / "run"
-    run_ticks = sim.world.World._run_ticks  # every tick of the World goes through it
+    run_ticks = sim.world.World._after_ticks  # every stretch of ticks of the World ends in it
 
     def intruding(self, m, *rest):
         if self.clock.elapsed_s >= 10.0 and not out.exists():
@@ -166,7 +166,7 @@ def test_a_directory_filled_during_the_run_keeps_the_run_beside_it(tmp_path, cap
             (out / "intruder.txt").write_text("someone else's")
         return run_ticks(self, m, *rest)
 
-    monkeypatch.setattr(sim.world.World, "_run_ticks", intruding)
+    monkeypatch.setattr(sim.world.World, "_after_ticks", intruding)
     assert run("--duration", "1min", "--truth-only", "--out", str(out)) == 1
     err = capsys.readouterr().err
     assert "--out" in err and "written to" in err and "Traceback" not in err
@@ -227,14 +227,14 @@ def test_ctrl_c_mid_run_writes_what_was_computed(tmp_path):
 
 
 def test_an_error_mid_run_writes_what_was_computed(tmp_path, capsys, monkeypatch):
-    run_ticks = sim.world.World._run_ticks  # every tick of the World goes through it
+    run_ticks = sim.world.World._after_ticks  # every stretch of ticks of the World ends in it
 
     def failing(self, m, *rest):
         if self.clock.tick >= round(30.0 / self.clock.dt_s):  # 30 s in
             raise RuntimeError("reaction wheel model diverged")
         return run_ticks(self, m, *rest)
 
-    monkeypatch.setattr(sim.world.World, "_run_ticks", failing)
+    monkeypatch.setattr(sim.world.World, "_after_ticks", failing)
     out = tmp_path / "run"
     assert run("--duration", "2min", "--out", str(out)) == 1
     err = capsys.readouterr().err
@@ -249,14 +249,14 @@ def test_an_error_mid_run_writes_what_was_computed(tmp_path, capsys, monkeypatch
 
 
 def test_ctrl_c_in_process_writes_the_run_and_skips_the_figures(tmp_path, capsys, monkeypatch):
-    run_ticks = sim.world.World._run_ticks
+    run_ticks = sim.world.World._after_ticks
 
     def interrupted(self, m, *rest):
         if self.clock.tick >= round(30.0 / self.clock.dt_s):
             raise KeyboardInterrupt
         return run_ticks(self, m, *rest)
 
-    monkeypatch.setattr(sim.world.World, "_run_ticks", interrupted)
+    monkeypatch.setattr(sim.world.World, "_after_ticks", interrupted)
     out = tmp_path / "run"
     assert main(["run", "--duration", "2min", "--no-progress", "--out", str(out)]) == 130
     err = capsys.readouterr().err

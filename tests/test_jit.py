@@ -3,6 +3,7 @@ kernel, so that a kernel calling another module's kernels never runs stale machi
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -11,17 +12,18 @@ from numba.core import config
 from sim import jit
 
 PROJECT = Path(__file__).resolve().parent.parent
+KERNEL = re.compile(r"^\s*@(numba\.)?(njit|jit|vectorize|guvectorize|cfunc)\b", re.M)
 
 
-def test_every_module_using_numba_is_hashed():
+def test_every_module_defining_a_kernel_is_hashed():
     hashed = set(jit.hashed_files())
     users = [
         p
         for d in ("sim", "awareness", "faults")
         for p in (PROJECT / d).rglob("*.py")
-        if "numba" in p.read_text()
+        if KERNEL.search(p.read_text())
     ]
-    assert users, "no module uses numba?"
+    assert users, "no module defines a kernel?"
     missing = [str(p.relative_to(PROJECT)) for p in users if p not in hashed]
     assert not missing, f"modules with kernels outside sim.jit.HASHED: {missing}"
 

@@ -138,14 +138,14 @@ def test_record_size_is_bounded_before_anything_runs():
 
 
 def test_an_error_mid_run_keeps_what_was_computed(monkeypatch):
-    run_ticks = World._run_ticks  # every tick of the World goes through it
+    after_ticks = World._after_ticks  # every stretch of ticks of the World ends in it
 
     def failing(self, m, *rest):
         if self.clock.tick >= 249:  # 24.9 s in
             raise RuntimeError("wheel model exploded")
-        run_ticks(self, m, *rest)
+        after_ticks(self, m, *rest)
 
-    monkeypatch.setattr(World, "_run_ticks", failing)
+    monkeypatch.setattr(World, "_after_ticks", failing)
     with pytest.raises(RunStopped) as info:
         _run(seed=1)
     rec = info.value.record

@@ -273,3 +273,79 @@ def test_the_state_holds_the_battery_soc_at_its_own_time():
     eta = np.where(i > 0.0, batt.coulombic_efficiency, 1.0)
     expected = eta * i * s.steps.power_s / (3600.0 * batt.capacity_ah)
     np.testing.assert_allclose(np.diff(socs, axis=0), expected, rtol=2e-3, atol=1e-12)
+
+
+# --- the fused second (sim.models.world_step) against the step-by-step path ------------------
+
+
+def _state_arrays(w: World) -> dict:
+    st = w.state
+    return {
+        k: np.array(v, dtype=float)
+        for k, v in vars(st).items()
+        if isinstance(v, (int, float, np.ndarray)) and not isinstance(v, bool)
+    }
+
+
+def _twins(**sections) -> tuple[World, World]:
+    fused, stepwise = _world(**sections), _world(**sections)
+    stepwise._fused_args = None  # the step-by-step path alone
+    return fused, stepwise
+
+
+def _drive(w: World, seconds: int) -> None:
+    """Wheel torques and wing commands that change each second, a transmitter on and off, a
+    load switched, an array fault: the World's inputs moving while the fused kernel runs."""
+    for k in range(seconds):
+        w.apply(Command(w.t_s, "wheels", 1e-3 * np.array([np.sin(k), np.cos(k), 0.5, -0.3])))
+        w.apply(Command(w.t_s, "wings", 0.3 * np.sin(0.05 * k)))
+        if k == 7:
+            w.apply(Command(w.t_s, "transmitter", True))
+        if k == 13:
+            w.apply(Command(w.t_s, f"load:{w.power.load_names[0]}", False))
+        if k == 17:
+            w.components[w.power.arrays_lf.names[0]].inputs.set("string_loss_fraction", 0.25)
+            w.components["battery_2"].inputs.set("voltage_offset_v", -1.0)
+            w.refresh_inputs()
+        w.run(1.0)
+
+
+@pytest.mark.parametrize(
+    "sections",
+    [
+        {},
+        {"fidelity": {"power": "low", "battery": "low", "gravity_torque": "none"}},
+    ],
+)
+def test_the_fused_second_gives_the_step_by_step_bits(sections, monkeypatch):
+    fused, stepwise = _twins(**sections)
+    assert fused._fused_args is not None
+    calls = []
+    step_fused = World._step_fused
+    monkeypatch.setattr(World, "_step_fused", lambda w, *a: calls.append(1) or step_fused(w, *a))
+    _drive(fused, 40)
+    # Every second but those with a link or orbit step (every 10 s) and the one after the
+    # fault (refresh_inputs drops the thrusters' cache, rebuilt on the step-by-step path).
+    assert len(calls) == 35
+    _drive(stepwise, 40)
+    a, b = _state_arrays(fused), _state_arrays(stepwise)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k], equal_nan=True), k
+
+
+def test_the_fused_second_is_not_built_for_a_cannonball():
+    assert _world(fidelity={"srp": "cannonball"})._fused_args is None
+
+
+def test_the_fused_second_raises_the_models_own_error():
+    """A state the kernel refuses (here a NaN attitude) is finished on the checking path, which
+    names the fault as it did before the fused kernel."""
+    errors = []
+    for w in _twins():
+        w.run(0.5)
+        w.state.q_i_b[:] = np.nan
+        with pytest.raises(ValueError) as info:
+            w.run(1.0)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1]
