@@ -221,7 +221,7 @@ class World:
             forces = self._vector(v, len(self.cmd_thruster_forces_n), t)
             # The same command again (the flight software sends one every control step) keeps
             # the held object, so that the thruster cache (keyed on it) stays valid.
-            if not np.array_equal(forces, self.cmd_thruster_forces_n):
+            if forces.tolist() != self.cmd_thruster_forces_n.tolist():  # (finite: no NaN)
                 self.cmd_thruster_forces_n = forces
         elif t == "sep":
             throttle = float(v.get("throttle", 0.0)) if isinstance(v, dict) else float(v)
@@ -264,7 +264,8 @@ class World:
             a = v.copy()  # the world's own copy (the thruster cache keys on its identity)
         else:
             a = np.asarray(v, dtype=float).reshape(-1)
-        if a.shape != (n,) or not np.isfinite(a).all():
+        # (math.isfinite over a few numbers costs a third of numpy's isfinite and all)
+        if a.shape != (n,) or not all(map(math.isfinite, a.tolist())):
             raise ValueError(f"command {name}: expected {n} finite numbers, got {v!r}")
         return a
 

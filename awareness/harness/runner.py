@@ -77,7 +77,8 @@ class Run:
     knowledge_label: str
     recorder: Recorder | None = None
     measurements: MeasurementRecorder | None = None
-    counts: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)  # samples by sensor (with _block_counts)
+    _block_counts: dict = field(default_factory=dict)  # group blocks by their sensors' tuple
     pending: list = field(default_factory=list)  # sampled, not yet available onboard (latency)
     _last_kept: dict = field(default_factory=dict)
     _k_rec: int = 0
@@ -224,14 +225,18 @@ class Run:
         """Count the samples, keep those the measurement record keeps, and queue them for the
         flight software."""
         counts, meas, last_kept = self.counts, self.measurements, self._last_kept
+        blocks = self._block_counts
         for x in samples:
             if type(x) is MeasurementBlock:
                 ids = x.sensor_ids
-                if ids and ids.count(ids[0]) == len(ids):  # one sensor's rows
+                if not ids:
+                    pass
+                elif ids[0] == ids[-1] and ids.count(ids[0]) == len(ids):  # one sensor's rows
                     counts[ids[0]] = counts.get(ids[0], 0) + len(ids)
-                else:
-                    for sid in ids:
-                        counts[sid] = counts.get(sid, 0) + 1
+                else:  # a group's: counted by its sensors' tuple, added up in _counts
+                    if type(ids) is not tuple:
+                        ids = tuple(ids)
+                    blocks[ids] = blocks.get(ids, 0) + 1
                 if meas is not None:
                     self._keep(x, meas, keep_dt)
             else:
@@ -242,6 +247,14 @@ class Run:
                     last_kept[sid] = x.t_s
         if self.onboard is not None and samples:
             self.pending += samples
+
+    def _counts(self) -> dict[str, int]:
+        """Samples taken by sensor, in name order."""
+        counts = dict(self.counts)
+        for ids, n in self._block_counts.items():
+            for sid in ids:
+                counts[sid] = counts.get(sid, 0) + n
+        return dict(sorted(counts.items()))
 
     def _keep(self, block: MeasurementBlock, meas: MeasurementRecorder, keep_dt: float) -> None:
         """The rows of ``block`` the measurement record keeps (one a ``steps.record_s``)."""
@@ -303,7 +316,7 @@ class Run:
             fault_log=tuple(self.injector.log) if self.injector is not None else (),
             modes=tuple(onboard.mode_records()) if onboard is not None else (),
             measurements=meas.log() if meas is not None else None,
-            measurement_counts=dict(sorted(self.counts.items())),
+            measurement_counts=self._counts(),
             innovations=onboard.innovation_log() if onboard is not None else None,
             onboard_summary=onboard.summary() if onboard is not None else {},
             complete=stop is None,
@@ -318,12 +331,12 @@ def _available(pending: list, t_s: float) -> tuple[list, list]:
     ready, later = [], []
     for x in pending:
         if type(x) is MeasurementBlock:
-            avail = x.t_avail_s
-            if avail.size == 0:
+            if not len(x):
                 continue
-            if avail.max() <= t_s:
+            first, last = x.avail_span()
+            if last <= t_s:
                 ready.append(x)
-            elif avail.min() > t_s:
+            elif first > t_s:
                 later.append(x)
             else:
                 for m in x:

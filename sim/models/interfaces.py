@@ -7,6 +7,7 @@ sim.models and nothing else of sim.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -98,7 +99,7 @@ class MeasurementBlock(Sequence):
     ``values`` is read-only (each Measurement's value is a view of its row).
     """
 
-    __slots__ = ("covs", "sensor_ids", "t_avail_s", "t_s", "valid", "values")
+    __slots__ = ("_span", "covs", "sensor_ids", "t_avail_s", "t_s", "valid", "values")
 
     def __init__(
         self,
@@ -108,13 +109,26 @@ class MeasurementBlock(Sequence):
         covs: Sequence[np.ndarray],
         t_avail_s: np.ndarray,
         valid: np.ndarray,
+        span: tuple[float, float] | None = None,
     ) -> None:
+        """``span``: ``(min, max)`` of ``t_avail_s`` if the maker knows it (else computed when
+        first asked: :meth:`avail_span`)."""
         self.t_s = t_s
         self.sensor_ids = sensor_ids
         self.values = values
         self.covs = covs
         self.t_avail_s = t_avail_s
         self.valid = valid
+        self._span = span
+
+    def avail_span(self) -> tuple[float, float]:
+        """The earliest and the latest time a report of the block is available [s] (the
+        runner asks every block at every control step: numpy's min and max on a few numbers
+        cost ~1 us each)."""
+        if self._span is None:
+            a = self.t_avail_s.tolist()
+            self._span = (min(a), max(a)) if a else (math.inf, -math.inf)
+        return self._span
 
     def __len__(self) -> int:
         return len(self.sensor_ids)

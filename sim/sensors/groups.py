@@ -86,6 +86,33 @@ def _sun_cosine_kernel(u, irradiance, normals, cos_fov, noise_sigma, draws, x, n
             noise[j] = 0.0
 
 
+@numba.njit(cache=True)
+def _block_kernel(
+    sun, buf, take, u, irradiance, faces, cos_fov, noise_sigma, draws, unif, te, sf, bias, drift,
+    drift_t0, spike_p, spike_mag, lsb, lo, hi, stuck, last, has_last, t_s, latency, out,
+):  # fmt: skip
+    """A group's whole sample in one call: the members' truth (``sun``: _sun_cosine_kernel on
+    ``u``; else the elements ``buf[take]`` with noise ``noise_sigma * draws``), the pipeline
+    (_pipeline_kernel) into ``out[2]``, the sample time into ``out[0]`` and the time each
+    report is available, ``t_s + latency``, into ``out[1]`` (``out`` (3, members))."""
+    m = draws.shape[0]
+    x, noise = np.empty(m), np.empty(m)
+    if sun:
+        _sun_cosine_kernel(u, irradiance, faces, cos_fov, noise_sigma, draws, x, noise)
+    else:
+        for j in range(m):
+            x[j] = buf[take[j]]
+            noise[j] = noise_sigma[j] * draws[j]
+    values = out[2:3].T  # (members, 1), a view
+    _pipeline_kernel(
+        x, noise, unif, te, sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi, stuck,
+        last, has_last, values,
+    )  # fmt: skip
+    for j in range(m):
+        out[0, j] = t_s
+        out[1, j] = t_s + latency[j]
+
+
 class _Grouped:
     """Stands in for a grouped member's draws: its samples are its group's."""
 
@@ -118,6 +145,10 @@ class ScalarGroup:
         self._names = tuple(s.name for s in members)
         self._covs = tuple(s._cov for s in members)
         self._latency = np.array([s.latency_s for s in members])
+        self._latency_min, self._latency_max = (
+            float(self._latency.min()),
+            float(self._latency.max()),
+        )
         self._valid = np.ones(m, dtype=bool)
         self._valid.setflags(write=False)
         self._sigma = np.array([s._sigma for s in members])
@@ -129,9 +160,11 @@ class ScalarGroup:
             self._fields = [(s.field, s.index) for s in members]
             self._field_names = list(dict.fromkeys(f for f, _ in self._fields))
             self._take_index: np.ndarray | None = None  # members in the concatenated fields
+            self._no_sun = (np.zeros(3), 0.0, np.zeros((1, 3)), np.zeros(1))
         else:  # sun_cosine
             self._normals = np.array([s._normal for s in members])
             self._cos_fov = np.array([s._cos_fov for s in members]) - 1e-12
+            self._no_buf, self._no_take = np.zeros(1), np.zeros(1, dtype=np.int64)
         # The members' draws: their own generators, the same blocks; rows taken here.
         self._rngs = [s._draws._rng for s in members]
         self._norm = np.empty((_BLOCK, m))
@@ -180,27 +213,6 @@ class ScalarGroup:
         self._i = i + 1
         return self._norm[i], self._unif[i]
 
-    def _truth(self, state: Any, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self.kind == "element":
-            if self._take_index is None:
-                self._layout(state)
-            buf = self._buf
-            for f, a, b in self._slices:  # the fields side by side, then each member's element
-                buf[a:b] = getattr(state, f)
-            return buf[self._take_index], self._noise_sigma * normals
-        x, noise = np.empty(len(normals)), np.empty(len(normals))
-        _sun_cosine_kernel(
-            np.asarray(state.u_sun_b, dtype=float),
-            float(state.irradiance_w_m2),
-            self._normals,
-            self._cos_fov,
-            self._noise_sigma,
-            normals,
-            x,
-            noise,
-        )
-        return x, noise
-
     def _layout(self, state: Any) -> None:
         """Where each field goes in the buffer and each member's element lies in it (the
         fields' sizes are fixed by the state; a scalar field counts one)."""
@@ -215,35 +227,31 @@ class ScalarGroup:
 
     def sample_block(self, state: Any, t_s: float) -> MeasurementBlock:
         """Every member's sample at ``t_s`` (those reported: dropouts left out), in order, as
-        one MeasurementBlock."""
+        one MeasurementBlock (one compiled call: _block_kernel)."""
         normals, unif = self._row()
         self.n_samples += 1
         if CHANGES[0] != self._changes_seen:  # some input somewhere changed: ours?
             self._changes_seen = CHANGES[0]
             if tuple(i.version for i in self._inputs) != self._versions:
                 self._derive()
-        x, noise = self._truth(state, normals)
-        out = np.empty((len(x), 1))
-        _pipeline_kernel(
-            x,
-            noise,
-            unif,
-            t_s - self._t0,
-            self._sf,
-            self._bias,
-            self._drift,
-            self._drift_t0,
-            self._spike_p,
-            self._spike_mag,
-            self._lsb,
-            self._lo,
-            self._hi,
-            self._stuck,
-            self._last,
-            self._has_last,
-            out,
-        )
-        x = out
+        sun = self.kind != "element"
+        if sun:
+            buf, take, u, g = self._no_buf, self._no_take, state.u_sun_b, state.irradiance_w_m2
+            faces, cos_fov = self._normals, self._cos_fov
+        else:
+            if self._take_index is None:
+                self._layout(state)
+            buf, take, u, g, faces, cos_fov = self._buf, self._take_index, *self._no_sun
+            for f, a, b in self._slices:  # the fields side by side (each member's element)
+                buf[a:b] = getattr(state, f)
+        out = np.empty((3, len(normals)))
+        _block_kernel(
+            sun, buf, take, np.asarray(u, dtype=float), float(g), faces, cos_fov,
+            self._noise_sigma, normals, unif, t_s - self._t0, self._sf, self._bias, self._drift,
+            self._drift_t0, self._spike_p, self._spike_mag, self._lsb, self._lo, self._hi,
+            self._stuck, self._last, self._has_last, t_s, self._latency, out,
+        )  # fmt: skip
+        t, avail, x = out[0], out[1], out[2:3].T
         x.setflags(write=False)  # the reports are views of it
         if self._any_drop:
             keep = unif[:, 0] >= self._dropout
@@ -252,16 +260,15 @@ class ScalarGroup:
             kept = x[keep]
             kept.setflags(write=False)
             return MeasurementBlock(
-                np.full(n, t_s),
+                t[keep],
                 tuple(self._names[j] for j in idx),
                 kept,
                 tuple(self._covs[j] for j in idx),
-                t_s + self._latency[keep],
+                avail[keep],
                 np.ones(n, dtype=bool),
             )
-        return MeasurementBlock(
-            np.full(len(x), t_s), self._names, x, self._covs, t_s + self._latency, self._valid
-        )
+        span = (t_s + self._latency_min, t_s + self._latency_max)  # (rounding is monotonic)
+        return MeasurementBlock(t, self._names, x, self._covs, avail, self._valid, span)
 
     def sample(self, state: Any, t_s: float) -> list[Measurement]:
         """Every member's sample at ``t_s`` (those reported: dropouts left out), in order."""
