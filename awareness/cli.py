@@ -1,10 +1,15 @@
 """Command-line interface: ``awareness run``, ``awareness plot``, ``awareness faults``,
-``awareness schema``.
+``awareness schema``, ``awareness warmup``.
 
-Exit codes: 0 done; 2 bad input (scenario, faults, --out, --duration), nothing simulated and
-nothing written; 1 the run stopped on an error (what was computed is written, with
+Exit codes: 0 done; 2 bad input (scenario, faults, --out, --duration, --jobs), nothing simulated
+and nothing written; 1 the run stopped on an error (what was computed is written, with
 ``"complete": false``), or its directory or figures could not be written after the run (the
-message says where the run is); 130 interrupted by Ctrl-C (likewise written).
+message says where the run is); 130 interrupted by Ctrl-C (likewise written; during the warm-up
+that precedes a run, nothing has been computed and nothing is written).
+
+``awareness run`` first makes sure the numba cache holds the kernels (awareness.warmup): on a
+machine's first run it compiles them in parallel processes, saying so on stderr; a problem of
+the warm-up is a warning, never a failure of the run.
 """
 
 from __future__ import annotations
@@ -104,6 +109,18 @@ def _parser() -> argparse.ArgumentParser:
     )
     faults.add_argument("scenario", nargs="?", help="scenario whose components to list")
     sub.add_parser("schema", help="print the record's columns and units (Markdown)")
+    warm = sub.add_parser(
+        "warmup",
+        help="compile the kernels into the numba cache in parallel, once per machine",
+        description="Compile the kernels into the numba cache in parallel, once per machine "
+        "('awareness run' does it too, when the cache lacks them; this does it ahead).",
+    )
+    warm.add_argument(
+        "--jobs", type=int, default=None, help="processes to compile in (default: the CPUs)"
+    )
+    warm.add_argument(
+        "--force", action="store_true", help="compile again even what the cache already holds"
+    )
     return p
 
 
@@ -139,7 +156,33 @@ def _main(args) -> int:
     if args.command == "schema":
         print(_schema_markdown())
         return 0
+    if args.command == "warmup":
+        return _warmup(args)
     return 2
+
+
+def _announce_warmup(plan: dict) -> None:
+    n = plan["jobs"]
+    print(
+        f"first run on this machine: compiling the numba kernels in {n} "
+        f"process{'es' if n != 1 else ''} (once, about {plan['estimated_s']:.0f} s) ...",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def _warmup(args) -> int:
+    from awareness.warmup import describe, warm_up
+
+    if args.jobs is not None and args.jobs < 1:
+        print(f"error: --jobs: must be >= 1, got {args.jobs}", file=sys.stderr)
+        return 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = _show_warning
+        report = warm_up(args.jobs, force=args.force)
+    print(describe(report))
+    return 0
 
 
 def _scenario(args):
@@ -167,6 +210,7 @@ def _scenario(args):
 def _run(args) -> int:
     from awareness.harness.rundir import RunDirError, check_out_dir, write_run_dir
     from awareness.harness.runner import RunInterrupted, RunStopped, simulate
+    from awareness.warmup import warm_up
     from faults import load_faults
 
     try:
@@ -196,6 +240,9 @@ def _run(args) -> int:
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", PendingDeprecationWarning)
             warnings.showwarning = _show_warning
+            # The kernels into the numba cache first (in parallel, on a machine's first run);
+            # Ctrl-C here is a KeyboardInterrupt before the run: 130, nothing to write.
+            warm_up(announce=_announce_warmup)
             record = simulate(
                 scenario,
                 specs,

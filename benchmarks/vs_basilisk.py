@@ -20,9 +20,14 @@ steps attitude at 0.1 s (10x Basilisk's steps) with its own truth fidelity (see
 sim/scenarios/default.toml); the comparison is of a day of each as configured.
 
 Numba compilation (cached on disk) is kept out of the timed runs by a short warm-up run of each
-case first. The first-run cost is reported on its own: a fresh subprocess with NUMBA_CACHE_DIR
-set to an empty temporary directory imports the project and runs the same warm-ups twice (the
-first compiles, the second shows what is left once compiled). ``--no-cold`` skips it.
+case first. The first-run cost is reported on its own, twice, each in a fresh subprocess with
+NUMBA_CACHE_DIR set to an empty temporary directory that imports the project and runs the same
+warm-ups twice (the first compiles, the second shows what is left once compiled): serially, the
+kernels compiled one after another as the runs reach them; and in parallel, with
+``awareness.warmup.warm_up()`` first (the kernels compiled in a few processes at once, as a
+user's first ``awareness run`` now does), its seconds added to the first-run cost and its CPU
+seconds (this process's and its workers') reported beside. The target "first-run compile under
+10 s" is judged on the parallel figure; both are printed. ``--no-cold`` skips both.
 
     pip install -e '.[peer]'          # Basilisk (bsk 2.12.x); optional, ours runs without it
     python benchmarks/vs_basilisk.py [--duration 1d | --hours 24] [--repeat 1] [--strict]
@@ -50,6 +55,7 @@ import numpy as np
 DAY_S = 86400.0
 TRUTH_TARGET_X = 2.0  # truth only within 2x of Basilisk's closed loop
 CLOSED_TARGET_X = 4.0  # closed loop within 4x
+COMPILE_TARGET_S = 10.0  # first-run compile under 10 s (judged with the parallel warm-up)
 INSTALL_HINT = (
     "Basilisk (bsk) is not importable, so there is no peer figure. Install the optional extra:\n"
     "    pip install -e '.[peer]'        (or: pip install 'bsk>=2.12,<2.13')\n"
@@ -288,26 +294,50 @@ def run_ours(case: str, duration_s: float) -> dict:
     return {"wall_s": wall, "attitude_step_s": s.steps.attitude_s}
 
 
-def cold_probe(warmup_s: float) -> dict:
-    """(In the fresh subprocess.) Import the project and run each warm-up twice."""
+def cold_probe(warmup_s: float, parallel: bool = False) -> dict:
+    """(In the fresh subprocess.) Import the project, with ``parallel`` warm the numba cache up
+    (awareness.warmup.warm_up), and run each warm-up twice."""
+    import resource
+
     t0 = time.perf_counter()
     import awareness.harness.runner  # noqa: F401
     import sim.scenario  # noqa: F401
 
     out: dict = {"import_s": time.perf_counter() - t0}
+    if parallel:
+        from awareness.warmup import warm_up
+
+        r0 = resource.getrusage(resource.RUSAGE_SELF)
+        c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t1 = time.perf_counter()
+        report = warm_up()
+        out["warm_up_s"] = time.perf_counter() - t1
+        r1 = resource.getrusage(resource.RUSAGE_SELF)
+        c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        out["warm_up_cpu_s"] = sum(
+            b - a
+            for a, b in (
+                (r0.ru_utime, r1.ru_utime),
+                (r0.ru_stime, r1.ru_stime),
+                (c0.ru_utime, c1.ru_utime),
+                (c0.ru_stime, c1.ru_stime),
+            )
+        )
+        out["warm_up"] = report
     for rnd in ("first", "again"):
         for case in CASES:
             out[f"{case}_{rnd}_s"] = run_ours(case, warmup_s)["wall_s"]
     return out
 
 
-def measure_cold(warmup_s: float) -> dict:
+def measure_cold(warmup_s: float, parallel: bool = False) -> dict:
     """First-run (compile) cost: this script's --cold-probe in a fresh interpreter whose numba
-    cache is an empty temporary directory."""
+    cache is an empty temporary directory; with ``parallel``, warm_up() first (its seconds are
+    part of the first-run cost)."""
     with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         cmd = [sys.executable, str(Path(__file__).resolve()), "--cold-probe"]
-        cmd += ["--warmup", repr(warmup_s)]
+        cmd += ["--warmup", repr(warmup_s)] + (["--parallel-probe"] if parallel else [])
         t0 = time.perf_counter()
         p = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
         total = time.perf_counter() - t0
@@ -317,10 +347,13 @@ def measure_cold(warmup_s: float) -> dict:
     out = json.loads(p.stdout.strip().splitlines()[-1])
     first = sum(out[f"{c}_first_s"] for c in CASES)
     again = sum(out[f"{c}_again_s"] for c in CASES)
+    warm = out.get("warm_up_s", 0.0)
     out.update(
+        parallel=parallel,
         process_wall_s=total,
         warmups_first_s=first,
-        compile_s=first - again,  # what the first pass cost beyond a compiled one
+        # what the first pass (and the warm-up before it) cost beyond a compiled pass
+        compile_s=warm + first - again,
         numba_index_files=n_cached,  # > 0: the empty cache directory was really used
     )
     return out
@@ -354,13 +387,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     p.add_argument("--json-out", help="also append the JSON line to this file")
     p.add_argument("--cold-probe", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--parallel-probe", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
 
     from sim.scenario import parse_duration_s
 
     warmup_s = parse_duration_s(args.warmup, "--warmup")
     if args.cold_probe:
-        print(json.dumps(cold_probe(warmup_s)), flush=True)
+        print(json.dumps(cold_probe(warmup_s, parallel=args.parallel_probe)), flush=True)
         return 0
     duration = 3600.0 * args.hours if args.hours is not None else parse_duration_s(args.duration)
     if not duration > 0.0:
@@ -372,10 +406,14 @@ def main(argv: list[str] | None = None) -> int:
     if bsk is None:
         print(INSTALL_HINT, flush=True)
 
-    cold = None
+    cold = cold_par = None
     if not args.no_cold:
-        print("first run from a cold numba cache (fresh subprocess) ...", flush=True)
+        print("first run from a cold numba cache (fresh subprocess), serial ...", flush=True)
         cold = measure_cold(warmup_s)
+        print("first run from a cold numba cache, with the parallel warm-up ...", flush=True)
+        cold_par = measure_cold(warmup_s, parallel=True)
+    compile_s = cold_par.get("compile_s") if cold_par else None
+    compile_ok = compile_s is not None and compile_s < COMPILE_TARGET_S
 
     # Warm-ups (numba from its on-disk cache; Basilisk's first-touch costs), not timed as runs.
     warm: dict = {}
@@ -464,11 +502,30 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  first run from a cold numba cache: probe failed: {cold['error']}")
     elif cold is not None:
         print(
-            f"  first run from a cold numba cache (fresh process): {cold['process_wall_s']:.1f} s "
-            f"in all; import {cold['import_s']:.2f} s, warm-ups {cold['warmups_first_s']:.2f} s "
-            f"of which compile ~{cold['compile_s']:.2f} s "
+            f"  first run from a cold numba cache, serial (fresh process): "
+            f"{cold['process_wall_s']:.1f} s in all; import {cold['import_s']:.2f} s, warm-ups "
+            f"{cold['warmups_first_s']:.2f} s of which compile ~{cold['compile_s']:.2f} s "
             f"(truth {cold['truth_first_s']:.2f} -> {cold['truth_again_s']:.2f} s, closed loop "
-            f"{cold['closed_first_s']:.2f} -> {cold['closed_again_s']:.2f} s once compiled)"
+            f"{cold['closed_first_s']:.2f} -> {cold['closed_again_s']:.2f} s, estimators "
+            f"{cold['estimated_first_s']:.2f} -> {cold['estimated_again_s']:.2f} s once compiled)"
+        )
+    if cold_par is not None and "error" in cold_par:
+        print(f"  first run with the parallel warm-up: probe failed: {cold_par['error']}")
+    elif cold_par is not None:
+        w = cold_par["warm_up"]
+        print(
+            f"  first run from a cold numba cache, parallel warm-up first (fresh process): "
+            f"{cold_par['process_wall_s']:.1f} s in all; warm_up() {cold_par['warm_up_s']:.2f} s "
+            f"({w['compiled']} kernel signatures in {w['jobs']} processes, "
+            f"{cold_par['warm_up_cpu_s']:.1f} CPU s), then warm-ups "
+            f"{cold_par['warmups_first_s']:.2f} s: compile ~{cold_par['compile_s']:.2f} s"
+        )
+    if cold_par is not None and compile_s is not None:
+        serial = f"{cold['compile_s']:.2f} s" if cold and "compile_s" in cold else "n/a"
+        print(
+            f"  first-run compile (parallel warm-up, as 'awareness run' does) {compile_s:6.2f} s"
+            f"   target < {COMPILE_TARGET_S:g} s: {'PASS' if compile_ok else 'FAIL'} "
+            f"(serial, without it: {serial})"
         )
     if bsk is None:
         print("  (no Basilisk figure: pip install -e '.[peer]' to compare)")
@@ -491,6 +548,9 @@ def main(argv: list[str] | None = None) -> int:
             "truth_only_pass": t_ok if bsk else None,
             "closed_loop_max_x": CLOSED_TARGET_X,
             "closed_loop_pass": c_ok if bsk else None,
+            "first_run_compile_max_s": COMPILE_TARGET_S,
+            "first_run_compile_pass": compile_ok if compile_s is not None else None,
+            "first_run_compile_judged_on": "parallel warm-up",
         },
         "runs_wall_s": {k: [r["wall_s"] for r in v] for k, v in runs.items()},
         "basilisk_checks": (
@@ -500,7 +560,8 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "warmup_s": warmup_s,
         "warmup_wall_s": warm,
-        "cold_first_run": cold,
+        "cold_first_run": cold,  # serial
+        "cold_first_run_parallel": cold_par,  # awareness.warmup.warm_up() first
         "subnormals_kept": subnormals_kept(),
     }
     line = json.dumps(result)
@@ -508,7 +569,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json_out:
         with open(args.json_out, "a", encoding="utf-8") as f:
             f.write(line + "\n")
-    if args.strict and not (t_ok and c_ok):
+    if args.strict and not (t_ok and c_ok and (compile_ok or compile_s is None)):
         return 1
     return 0
 

@@ -323,11 +323,17 @@ class World:
     def _tick_events(self) -> None:
         """What happens at the start of the current tick: the slow updates that are due, and the
         thrusters when their command or a fault changed."""
-        st = self.state
         tick = self.clock.tick
         if tick % self.k_power == 0 and (tick or self._first_power_step):
             self._update_slow()
             self._first_power_step = False
+        self._events_after_slow()
+
+    def _events_after_slow(self) -> None:
+        """The current tick's events after the power step: the link and the orbit when due,
+        the thrusters when their command or a fault changed."""
+        st = self.state
+        tick = self.clock.tick
         if tick % self.k_comms == 0:
             self.comms.step(
                 st, Q.to_matrix_kernel(st.q_i_b), self.scenario.steps.comms_s, self.instruments_on
@@ -455,15 +461,12 @@ class World:
         )
 
     def _fused_due(self) -> bool:
-        """Whether this tick starts with a power step that the fused kernel can take: no link
-        or orbit step at the same tick, the thrusters' cache valid, the SEP thruster idle."""
+        """Whether this tick starts with a power step that the fused kernel can take (the SEP
+        thruster idle: a burn's thrust depends on the power step's shortfall)."""
         tick = self.clock.tick
         return (
             tick % self.k_power == 0
             and (tick > 0 or self._first_power_step)
-            and tick % self.k_comms != 0
-            and tick % self.k_orbit != 0
-            and self._thruster_cache_key is self.cmd_thruster_forces_n
             and self.cmd_sep_throttle == 0.0
             and self._sep_power_w == 0.0
             and self._sep_thrust_n == 0.0
@@ -473,9 +476,17 @@ class World:
     def _step_fused(self, m: int, history: AttitudeHistory | None, row: int) -> None:
         """The power step due now and ``m`` attitude ticks in one compiled call: the same
         kernels in the same order as :meth:`_tick_events` and :meth:`_run_ticks`, so the same
-        bits. A stage the kernel refuses is finished on the step-by-step path, which raises the
-        model's own error (or takes an array's slow MPP solver)."""
+        bits. With a link or orbit step or a thruster change at this tick (Python, between the
+        power step and the ticks) the kernel does the power step alone. A stage the kernel
+        refuses is finished on the step-by-step path, which raises the model's own error (or
+        takes an array's slow MPP solver)."""
         st, pw = self.state, self.power
+        tick = self.clock.tick
+        between = (
+            tick % self.k_comms == 0
+            or tick % self.k_orbit == 0
+            or self._thruster_cache_key is not self.cmd_thruster_forces_n
+        )
         grav, hf, arr, bus, batt, batt2, whl, rot = self._fused_args
         elapsed = self.clock.elapsed_s
         age = pw.age_at_start_s + elapsed
@@ -489,7 +500,7 @@ class World:
         plates = self.disturbances.plates(float(st.wing_angles_rad[0]))
         f_srp, t_srp, t_dist, out = np.empty(3), np.empty(3), np.empty(3), self._fused_out
         stage = WS.world_step_kernel(
-            m, self.clock.dt_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i,
+            0 if between else m, self.clock.dt_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i,
             st.r_sb_sun_i, st.mass_kg / self.design.wet_mass_kg, *grav,
             plates.normals_b, plates.centers_b, plates.c_cross_n_m, plates.k_light_m2,
             plates.k_specular_m2, plates.k_diffuse_m2, *hf, float(st.wing_angles_rad[0]), age,
@@ -504,6 +515,7 @@ class World:
         if stage == WS.STAGE_GEOMETRY:  # the checking path raises the reason
             self._update_slow()
             self._first_power_step = False
+            self._events_after_slow()
             self._run_ticks(m, history, row)
             return
         (irradiance, p_in, p_loads, shortfall, bus_v, status, k, done) = out.tolist()
@@ -515,15 +527,19 @@ class World:
         if stage == WS.STAGE_ARRAYS:
             pw._arrays_fallback(st, irradiance, age)
             pw.step(st, dt_power, extra, elapsed)
+            between = True  # the ticks are still to run
+        else:
+            st.solar_power_w = p_in
+            st.load_power_w = p_loads
+            if stage == WS.STAGE_BUS:
+                pw._raise_step_error(st, int(status), int(k), p_in, p_loads, dt_power, age)
+            st.power_shortfall_w = shortfall
+            st.bus_voltage_v = bus_v
+        if between:
+            self._events_after_slow()
             self._run_ticks(m, history, row)
-            return
-        st.solar_power_w = p_in
-        st.load_power_w = p_loads
-        if stage == WS.STAGE_BUS:
-            pw._raise_step_error(st, int(status), int(k), p_in, p_loads, dt_power, age)
-        st.power_shortfall_w = shortfall
-        st.bus_voltage_v = bus_v
-        self._after_ticks(m, int(done))
+        else:
+            self._after_ticks(m, int(done))
 
     def run(self, duration_s: float, callback=None) -> None:
         """Step for ``duration_s`` (rounded to whole ticks); ``callback(world)`` after each tick

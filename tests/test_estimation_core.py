@@ -171,3 +171,29 @@ def test_compiled_kalman_update_flags_a_covariance_that_is_not_positive_definite
     f = RandomWalk()
     rec = f.update(Measurement.trusted(1.0, "pos", np.array([0.0]), np.array([[-5.0]]), 1.0, True))
     assert not rec.accepted and rec.reason == "numerical"
+
+
+@pytest.mark.parametrize("n", [1, 3, 6, 12])
+def test_the_shared_compiled_cholesky_equals_numpy(n):
+    """core.cholesky_lower, the one Cholesky of the estimators' kernels (the attitude sigma
+    points and the orbit UKF's predict call it too), against np.linalg.cholesky; a matrix that
+    is not positive definite, or not finite, is refused without raising."""
+    from awareness.onboard.estimation.core import cholesky_lower
+
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + 0.1 * np.eye(n)
+        ok, L = cholesky_lower(P)
+        assert ok
+        np.testing.assert_allclose(L, np.linalg.cholesky(P), rtol=1e-12, atol=1e-14)
+        assert np.all(np.triu(L, 1) == 0.0)
+    bad = -np.eye(n)
+    assert not cholesky_lower(bad)[0]
+    inf = np.eye(n)
+    inf[0, 0] = math.inf
+    assert not cholesky_lower(inf)[0]
+    if n > 1:
+        indefinite = np.eye(n)
+        indefinite[0, 1] = indefinite[1, 0] = 2.0
+        assert not cholesky_lower(indefinite)[0]

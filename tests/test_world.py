@@ -324,9 +324,7 @@ def test_the_fused_second_gives_the_step_by_step_bits(sections, monkeypatch):
     step_fused = World._step_fused
     monkeypatch.setattr(World, "_step_fused", lambda w, *a: calls.append(1) or step_fused(w, *a))
     _drive(fused, 40)
-    # Every second but those with a link or orbit step (every 10 s) and the one after the
-    # fault (refresh_inputs drops the thrusters' cache, rebuilt on the step-by-step path).
-    assert len(calls) == 35
+    assert len(calls) == 40  # every second (with a link or orbit step: the power step alone)
     _drive(stepwise, 40)
     a, b = _state_arrays(fused), _state_arrays(stepwise)
     assert a.keys() == b.keys()

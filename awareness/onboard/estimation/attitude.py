@@ -65,6 +65,7 @@ from awareness.onboard.estimation.core import (
     Estimator,
     EstimatorInputError,
     Innovation,
+    cholesky_lower,
     readonly,
     symmetrize,
 )
@@ -123,9 +124,10 @@ _H_STAR = readonly(np.hstack([np.eye(3), np.zeros((3, 3))]))
 
 # --- compiled kernels ---------------------------------------------------------------------
 # The quaternion arithmetic below is sim.models.quaternion's multiply / from_rotvec / normalize
-# written out in scalar form: a numba kernel cannot call those Python functions, and a kernel
-# calling another module's kernels is not re-cached when that module changes (so all kernels
-# that call each other live here). tests/test_attitude_filters.py pins these against Q.propagate.
+# written out in scalar form: a numba kernel cannot call those Python functions. (Kernels of
+# other modules it may call: sim/jit.py caches all kernels by a hash of every kernel module's
+# source, so this module uses core.cholesky_lower.) tests/test_attitude_filters.py pins these
+# against Q.propagate.
 
 
 @numba.njit(cache=True)
@@ -299,23 +301,11 @@ def _block_ok(times, omega_rows, t_min, t_last):
 def sigma_offsets(P: np.ndarray, gamma: float, X: np.ndarray) -> bool:
     """Fill ``X`` (2n+1, n) with the sigma points about zero: ``0``, ``+gamma L[:, j]``,
     ``-gamma L[:, j]`` with ``L L^T = P`` (the order of filterpy's MerweScaledSigmaPoints).
-    False when ``P`` is not positive definite (Cholesky, written out for the 6x6 case; the same
-    loop as core._cholesky_lower, kept here because numba's on-disk cache of a kernel does not
-    notice a change in a kernel of another file that it calls)."""
+    False when ``P`` is not positive definite (core.cholesky_lower)."""
     n = P.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        d = P[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return False
-        L[j, j] = math.sqrt(d)
-        for i in range(j + 1, n):
-            s = P[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
+    ok, L = cholesky_lower(P)
+    if not ok:
+        return False
     for r in range(n):
         X[0, r] = 0.0
     for j in range(n):

@@ -48,6 +48,7 @@ __all__ = [
     "EstimatorInputError",
     "Innovation",
     "chi2_gate",
+    "cholesky_lower",
     "joseph_update",
     "kalman_kernel",
     "readonly",
@@ -179,9 +180,15 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 
 @numba.njit(cache=True)
-def _cholesky_lower(A: np.ndarray) -> tuple[bool, np.ndarray]:
+def cholesky_lower(A: np.ndarray) -> tuple[bool, np.ndarray]:
     """(ok, L) with ``A = L L^T``; ok False when a pivot is not positive or not finite (the
-    matrix is not positive definite), without raising (numba cannot catch LinAlgError)."""
+    matrix is not positive definite), without raising (numba cannot catch LinAlgError).
+
+    The one Cholesky factorisation of the estimators' kernels: attitude.sigma_offsets and
+    orbit.ukf_predict_kernel call it too. A kernel may call another module's kernel because
+    sim/jit.py caches every kernel in a directory named by a hash of the source of all the
+    modules that hold kernels (numba's own cache keys a kernel on its file only). The numpy
+    reference is ``np.linalg.cholesky`` (tests/test_estimation_core.py pins the two)."""
     n = A.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
@@ -229,7 +236,7 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     PHt = _matmul(P, H.T)
     S = _matmul(H, PHt) + R
     S = 0.5 * (S + S.T)
-    ok, L = _cholesky_lower(S)
+    ok, L = cholesky_lower(S)
     if not ok:
         return _S_NOT_PD, 0.0, 0.0, np.zeros(n), P.copy(), S
     # W = L^-1 [nu, PHt^T] by forward substitution; S^-1 = L^-T L^-1
@@ -264,7 +271,7 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
         A[i, i] += 1.0
     P_new = _matmul(_matmul(A, P), A.T) + _matmul(_matmul(K, R), Kt)
     P_new = 0.5 * (P_new + P_new.T)
-    ok, _ = _cholesky_lower(P_new)
+    ok, _ = cholesky_lower(P_new)
     return (_OK if ok else _P_NOT_PD), nis, ll, dx, P_new, S
 
 

@@ -113,6 +113,7 @@ from awareness.onboard.estimation.core import (
     Estimator,
     EstimatorInputError,
     Innovation,
+    cholesky_lower,
     symmetrize,
 )
 from sim.models import measurements as M
@@ -303,27 +304,15 @@ def ukf_predict_kernel(x, P, Q, scale, Wm, Wc, h, nsteps, gm_sun, gm_sb, acc):
     """The UKF's whole predict in one compiled call: van der Merwe's sigma points
     ``x, x + U_j, x - U_j`` with ``U`` the columns of the Cholesky factor of ``scale P``
     (``scale = alpha^2 (n + kappa)``: filterpy's MerweScaledSigmaPoints, same order), all
-    propagated by :func:`propagate_kernel` (the Cholesky is written out here, not taken from
-    core._cholesky_lower: numba's on-disk cache of this kernel would not notice a change in a
-    kernel of another file), and the unscented transform
+    propagated by :func:`propagate_kernel` (the Cholesky is core.cholesky_lower), and the
+    unscented transform
     ``x- = sum Wm_i Y_i``, ``P- = sum Wc_i (Y_i - x-)(Y_i - x-)^T + Q`` (symmetrised).
     Returns ``(code, x-, P-)``: code 0, 1 when ``P`` is not positive definite, 2 when a
     propagated state is not finite."""
     n = x.size
-    A = scale * P
-    L = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not (d > 0.0 and math.isfinite(d)):
-            return 1, x.copy(), P.copy()
-        L[j, j] = math.sqrt(d)
-        for i in range(j + 1, n):
-            acc_ij = A[i, j]
-            for k in range(j):
-                acc_ij -= L[i, k] * L[j, k]
-            L[i, j] = acc_ij / L[j, j]
+    ok, L = cholesky_lower(scale * P)
+    if not ok:
+        return 1, x.copy(), P.copy()
     X = np.empty((2 * n + 1, n))
     for i in range(n):
         X[0, i] = x[i]
