@@ -374,6 +374,35 @@ def test_held_fast_sensor_rows_give_the_samples_of_every_stretch(monkeypatch):
     assert held.measurement_counts["gyro"] == each.measurement_counts["gyro"] > 500
 
 
+def test_held_group_samples_give_the_samples_of_every_second(monkeypatch):
+    """On perfect knowledge the 1 Hz sensor groups (telemetry, tachometers, sun sensors) keep
+    each second's truth and sample it in one pass with the fast sensors' rows
+    (ScalarGroup.hold / flush); with faults on their members (a bias, a stuck tachometer, a
+    sun sensor's dropouts, spikes, a drift, a scale factor, ending and starting inside record
+    steps) the record, the measurement log and the counts equal those of sampling every
+    second, as for a reader of measurements."""
+    from awareness.harness.knowledge import PerfectKnowledge
+
+    faults = faults_from_tables(
+        [
+            {"target": "bus_voltage", "kind": "bias", "onset": 12.35, "magnitude": 0.4},
+            {"target": "wheel_tach_2", "kind": "stuck", "onset": 20.0, "duration": 13.0},
+            {"target": "sun_sensor_px", "kind": "dropout", "onset": 15.0, "duration": 30.0,
+             "magnitude": 0.5},
+            {"target": "battery_voltage_1", "kind": "spikes", "onset": 31.0, "duration": 9.0,
+             "magnitude": 2.0, "probability": 0.4},
+            {"target": "array_current_wing_1", "kind": "drift", "onset": 5.5, "magnitude": 1e-3},
+            {"target": "sun_sensor_mz", "kind": "scale_factor", "onset": 44.45, "magnitude": 0.1},
+        ]
+    )  # fmt: skip
+    held = _run(seed=6, faults=faults)
+    monkeypatch.setattr(PerfectKnowledge, "reads_measurements", True)
+    each = _run(seed=6, faults=faults)
+    assert held == each
+    assert 0 < held.measurement_counts["sun_sensor_px"] < held.measurement_counts["sun_sensor_mx"]
+    assert held.measurement_counts["bus_voltage"] == each.measurement_counts["bus_voltage"] > 50
+
+
 def test_star_tracker_rows_with_their_own_sun_directions_equal_single_samples():
     """The exclusion cone row by row: rows whose Sun direction lies inside it are invalid, as
     each sample on its own with that row's Sun direction (sim.sensors.base.TickView)."""

@@ -168,17 +168,21 @@ class Run:
                     samples = self._sample_held() if self._rows + n > self._cap else []
                     self._hold(n)
                     # Held rows are sampled when someone would see them: the flight software
-                    # (if it reads measurements), the record, the end of this call; then
-                    # the sensors that read more than the attitude, at the stretch's end.
+                    # (if it reads measurements), the record, the end of this call; the
+                    # sensors that read more than the attitude at the stretch's end (their
+                    # groups' samples held too where the fast sensors' rows are).
                     end = now + n
                     control = onboard is not None and end % k_ctl == 0
+                    if self._defer:
+                        samples += suite.hold_due(world.state, world.t_s, self._slow)
                     if (
                         (control and (not self._defer or tick - end < k_ctl))  # (the last)
                         or end % k_rec == 0
                         or end >= tick
                     ):
                         samples += self._sample_held()
-                    samples += suite.sample_due(world.state, world.t_s, self._slow)
+                    if not self._defer:
+                        samples += suite.sample_due(world.state, world.t_s, self._slow)
                 now += n
             self._take(samples, keep_dt)
             if onboard is not None and now % k_ctl == 0:
@@ -205,13 +209,15 @@ class Run:
         self._rows = r + n
 
     def _sample_held(self) -> list:
-        """The fast sensors' samples of the held rows (MeasurementBlocks); none held after."""
+        """The samples held: the fast sensors' of the held rows and the groups' (all
+        MeasurementBlocks); none held after."""
         r = self._rows
+        groups = self.sensors.flush_groups() if self._defer else []
         if r == 0:
-            return []
+            return groups
         h, t0 = self._history, self._row0_tick
         self._rows = 0
-        return self.sensors.history_items(
+        return groups + self.sensors.history_items(
             self.world.state,
             h.q_i_b,
             h.omega_b,
@@ -287,7 +293,8 @@ class Run:
     def record(self, duration_s: float, wall_s: float = 0.0, stop: BaseException | None = None):
         """The RunRecord of what was computed (``complete`` unless ``stop``)."""
         world, onboard = self.world, self.onboard
-        if self._rows and self.sensors is not None:  # a run stopped with rows held: sample them
+        suite = self.sensors
+        if suite is not None and (self._rows or suite.holding()):  # stopped with samples held
             try:
                 keep_dt = self.scenario.steps.record_s - 0.5 * world.clock.dt_s
                 self._take(self._sample_held(), keep_dt)

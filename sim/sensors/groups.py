@@ -113,6 +113,24 @@ def _block_kernel(
         out[1, j] = t_s + latency[j]
 
 
+@numba.njit(cache=True)
+def _rows_kernel(
+    sun, buf_rows, take, u_rows, g_rows, faces, cos_fov, noise_sigma, draws, unif, t_rows, t0,
+    sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi, stuck, last, has_last, latency,
+    out,
+):  # fmt: skip
+    """_block_kernel over held rows ``r`` (the truth ``buf_rows[r]`` or ``u_rows[r]`` and
+    ``g_rows[r]``, the draws ``draws[r]`` and ``unif[r]``, at ``t_rows[r]``), in row order, into
+    the columns ``r * members ...`` of ``out`` (3, rows * members)."""
+    m = draws.shape[1]
+    for r in range(t_rows.shape[0]):
+        _block_kernel(
+            sun, buf_rows[r], take, u_rows[r], g_rows[r], faces, cos_fov, noise_sigma, draws[r],
+            unif[r], t_rows[r] - t0, sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi,
+            stuck, last, has_last, t_rows[r], latency, out[:, r * m : (r + 1) * m],
+        )  # fmt: skip
+
+
 class _Grouped:
     """Stands in for a grouped member's draws: its samples are its group's."""
 
@@ -160,11 +178,12 @@ class ScalarGroup:
             self._fields = [(s.field, s.index) for s in members]
             self._field_names = list(dict.fromkeys(f for f, _ in self._fields))
             self._take_index: np.ndarray | None = None  # members in the concatenated fields
-            self._no_sun = (np.zeros(3), 0.0, np.zeros((1, 3)), np.zeros(1))
+            self._faces, self._cos_fov_k = np.zeros((1, 3)), np.zeros(1)  # (not read)
         else:  # sun_cosine
             self._normals = np.array([s._normal for s in members])
             self._cos_fov = np.array([s._cos_fov for s in members]) - 1e-12
-            self._no_buf, self._no_take = np.zeros(1), np.zeros(1, dtype=np.int64)
+            self._faces, self._cos_fov_k = self._normals, self._cos_fov
+            self._take_index = np.zeros(1, dtype=np.int64)  # (not read)
         # The members' draws: their own generators, the same blocks; rows taken here.
         self._rngs = [s._draws._rng for s in members]
         self._norm = np.empty((_BLOCK, m))
@@ -182,6 +201,11 @@ class ScalarGroup:
         self._last = np.zeros(m)  # held value of each member (stuck)
         self._has_last = np.zeros(m, dtype=bool)
         self.n_samples = 0
+        self._held = 0  # samples held (hold), to be taken by flush
+        self._held_t = np.empty(0)
+        self._held_buf = np.empty((0, 1))
+        self._held_u = np.empty((0, 3))
+        self._held_g = np.empty(0)
 
     # --- inputs ------------------------------------------------------------------------------
 
@@ -227,48 +251,104 @@ class ScalarGroup:
 
     def sample_block(self, state: Any, t_s: float) -> MeasurementBlock:
         """Every member's sample at ``t_s`` (those reported: dropouts left out), in order, as
-        one MeasurementBlock (one compiled call: _block_kernel)."""
-        normals, unif = self._row()
-        self.n_samples += 1
+        one MeasurementBlock (:meth:`hold` then :meth:`flush`)."""
+        if self._held:
+            raise RuntimeError(f"{self.name}: samples are held; flush them first")
+        self.hold(state, t_s)
+        return self.flush()
+
+    def hold(self, state: Any, t_s: float) -> None:
+        """Take the sample due at ``t_s`` later (:meth:`flush`): keep what it reads of
+        ``state`` now. The fault inputs must not change while samples are held (the runner
+        takes them before a fault acts); the draws are taken at the flush, in the same order."""
         if CHANGES[0] != self._changes_seen:  # some input somewhere changed: ours?
             self._changes_seen = CHANGES[0]
             if tuple(i.version for i in self._inputs) != self._versions:
+                if self._held:
+                    raise RuntimeError(f"{self.name}: a fault input changed while samples held")
                 self._derive()
-        sun = self.kind != "element"
-        if sun:
-            buf, take, u, g = self._no_buf, self._no_take, state.u_sun_b, state.irradiance_w_m2
-            faces, cos_fov = self._normals, self._cos_fov
-        else:
-            if self._take_index is None:
-                self._layout(state)
-            buf, take, u, g, faces, cos_fov = self._buf, self._take_index, *self._no_sun
+        r = self._held
+        if r == len(self._held_t):
+            self._grow(state)
+        self._held_t[r] = t_s
+        if self.kind == "element":
+            buf = self._held_buf[r]
             for f, a, b in self._slices:  # the fields side by side (each member's element)
                 buf[a:b] = getattr(state, f)
-        out = np.empty((3, len(normals)))
-        _block_kernel(
-            sun, buf, take, np.asarray(u, dtype=float), float(g), faces, cos_fov,
-            self._noise_sigma, normals, unif, t_s - self._t0, self._sf, self._bias, self._drift,
-            self._drift_t0, self._spike_p, self._spike_mag, self._lsb, self._lo, self._hi,
-            self._stuck, self._last, self._has_last, t_s, self._latency, out,
+        else:
+            self._held_u[r] = state.u_sun_b
+            self._held_g[r] = state.irradiance_w_m2
+        self._held = r + 1
+        self.n_samples += 1
+
+    def _grow(self, state: Any) -> None:
+        if self._take_index is None and self.kind == "element":
+            self._layout(state)
+        n = max(16, 2 * len(self._held_t))
+        r = self._held
+        t, buf, u, g = self._held_t, self._held_buf, self._held_u, self._held_g
+        self._held_t = np.empty(n)
+        self._held_t[:r] = t[:r]
+        if self.kind == "element":
+            self._held_buf = np.empty((n, len(self._buf)))
+            self._held_buf[:r] = buf[:r]
+            self._held_u, self._held_g = np.zeros((n, 3)), np.zeros(n)
+        else:
+            self._held_u, self._held_g = np.empty((n, 3)), np.empty(n)
+            self._held_u[:r], self._held_g[:r] = u[:r], g[:r]
+            self._held_buf = np.zeros((n, 1))
+
+    def _draws(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``k`` rows of the members' draws (slices of the block when they fit)."""
+        i = self._i
+        if i + k <= _BLOCK:
+            self._i = i + k
+            return self._norm[i : i + k], self._unif[i : i + k]
+        norm, unif = np.empty((k, len(self.members))), np.empty((k, len(self.members), 3))
+        for r in range(k):
+            norm[r], unif[r] = self._row()
+        return norm, unif
+
+    def flush(self) -> MeasurementBlock | None:
+        """The samples held (:meth:`hold`), in time order and each time's in member order, as
+        one MeasurementBlock (one compiled call: _rows_kernel); None if none is held."""
+        k = self._held
+        if k == 0:
+            return None
+        self._held = 0
+        m = len(self.members)
+        norm, unif = self._draws(k)
+        t_rows = self._held_t[:k]
+        out = np.empty((3, k * m))
+        _rows_kernel(
+            self.kind != "element", self._held_buf[:k], self._take_index, self._held_u[:k],
+            self._held_g[:k], self._faces, self._cos_fov_k, self._noise_sigma, norm, unif,
+            t_rows, self._t0, self._sf, self._bias, self._drift, self._drift_t0, self._spike_p,
+            self._spike_mag, self._lsb, self._lo, self._hi, self._stuck, self._last,
+            self._has_last, self._latency, out,
         )  # fmt: skip
         t, avail, x = out[0], out[1], out[2:3].T
         x.setflags(write=False)  # the reports are views of it
         if self._any_drop:
-            keep = unif[:, 0] >= self._dropout
+            keep = (unif[:, :, 0] >= self._dropout).reshape(-1)
             idx = np.flatnonzero(keep).tolist()
-            n = len(idx)
+            names, covs = self._names * k, self._covs * k
             kept = x[keep]
             kept.setflags(write=False)
             return MeasurementBlock(
                 t[keep],
-                tuple(self._names[j] for j in idx),
+                tuple(names[j] for j in idx),
                 kept,
-                tuple(self._covs[j] for j in idx),
+                tuple(covs[j] for j in idx),
                 avail[keep],
-                np.ones(n, dtype=bool),
+                np.ones(len(idx), dtype=bool),
             )
-        span = (t_s + self._latency_min, t_s + self._latency_max)  # (rounding is monotonic)
-        return MeasurementBlock(t, self._names, x, self._covs, avail, self._valid, span)
+        t_first, t_last = float(t_rows[0]), float(t_rows[-1])
+        span = (t_first + self._latency_min, t_last + self._latency_max)  # (monotonic rounding)
+        if k == 1:
+            return MeasurementBlock(t, self._names, x, self._covs, avail, self._valid, span)
+        valid = np.ones(k * m, dtype=bool)
+        return MeasurementBlock(t, self._names * k, x, self._covs * k, avail, valid, span)
 
     def sample(self, state: Any, t_s: float) -> list[Measurement]:
         """Every member's sample at ``t_s`` (those reported: dropouts left out), in order."""

@@ -123,6 +123,7 @@ class SensorSuite:
             self._every.append((k, sensor))
         if grouped:
             self._every = _grouped(self._every)
+        self._groups = [x for _, x in self._every if isinstance(x, ScalarGroup)]
         self._last_tick: int | None = None  # the last tick of sample_items or a history
         self._last_due_tick: int | None = None  # ... of sample_items or sample_due
         if t0_s is not None:
@@ -233,6 +234,35 @@ class SensorSuite:
             raise ValueError(f"t_s={t_s!r} is not after the last sampled tick")
         self._last_due_tick = n
         return self._due(state, t_s, n, sensors)
+
+    def hold_due(
+        self, state: Any, t_s: float, sensors: list[tuple[int, Sensor]]
+    ) -> list[Measurement]:
+        """:meth:`sample_due`, the groups' samples held for :meth:`flush_groups` (one compiled
+        pass over many times: for a caller that does not read them at once); the samples of
+        the other sensors due are returned."""
+        n = self.tick_of(t_s)
+        if self._last_due_tick is not None and n <= self._last_due_tick:
+            raise ValueError(f"t_s={t_s!r} is not after the last sampled tick")
+        self._last_due_tick = n
+        out: list[Measurement] = []
+        for k, sensor in sensors:
+            if n % k == 0:
+                if isinstance(sensor, ScalarGroup):
+                    sensor.hold(state, t_s)
+                else:
+                    m = sensor.sample(state, t_s)
+                    if m is not None:
+                        out.append(m)
+        return out
+
+    def flush_groups(self) -> list[MeasurementBlock]:
+        """The groups' held samples (:meth:`hold_due`), a MeasurementBlock per group."""
+        return [g.flush() for g in self._groups if g._held]
+
+    def holding(self) -> bool:
+        """Whether some group holds samples (:meth:`flush_groups` would return some)."""
+        return any(g._held for g in self._groups)
 
     @staticmethod
     def _due(state: Any, t_s: float, n: int, sensors) -> list[Measurement | MeasurementBlock]:
