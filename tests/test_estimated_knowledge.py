@@ -709,7 +709,8 @@ def test_malformed_housekeeping_readings_are_ignored_not_fatal():
 
 @pytest.mark.parametrize("control_s", [1.0, 2.0])
 def test_reading_blocks_by_their_columns_changes_no_decision(monkeypatch, control_s):
-    """EstimatedKnowledge._wanted leaves out the block rows no filter would use; with star
+    """EstimatedKnowledge._gather (and _wanted) leave out the block rows no filter would use,
+    and _gather reads the gyro rows as columns; with star
     tracker and sun sensor faults (invalid and non-finite samples, which must not use up a
     decimation slot; onsets and ends inside control steps, whose lone ticks come as single
     Measurements between the blocks) the record and every innovation equal those of reading
@@ -728,6 +729,7 @@ def test_reading_blocks_by_their_columns_changes_no_decision(monkeypatch, contro
     )  # fmt: skip
     s = with_overrides(default_scenario(), onboard={"control_s": control_s})
     fast = simulate(s, faults, seed=8, duration_s=420.0)
+    monkeypatch.setattr(EstimatedKnowledge, "_gather", lambda self, ms: None)
     monkeypatch.setattr(EstimatedKnowledge, "_wanted", lambda self, ms: list(ms))
     every = simulate(s, faults, seed=8, duration_s=420.0)
     for k in fast.table:

@@ -488,7 +488,9 @@ def _spd(owner: str, field: str, P: Any, n: int) -> np.ndarray:
 class _AttitudeFilter(Estimator):
     """What the MEKF and USQUE share: state, checks, gyro handling, sensor preprocessing.
 
-    Subclasses implement ``_kernel(times, omega_rows)`` (propagate from ``self.t_s``),
+    Subclasses implement ``_kernel(times, omega_rows)`` (propagate from ``self.t_s``) and
+    ``_kernel_on(q, P, times, omega_rows)`` (the same on the arrays given; returns the USQUE
+    steps taken linearised),
     ``_update_star(m, z_b, R_b)``, ``_update_sun(m, y, n_b, s_b, h, R)`` (``h``: the
     predicted reading) and ``_reset_quat(d)``
     (the error quaternion of an update's attitude correction)."""
@@ -618,6 +620,21 @@ class _AttitudeFilter(Estimator):
         """Bias-corrected rate estimate [rad/s, body axes]: the last gyro sample minus the
         bias estimate (what the filter holds over the next interval)."""
         return self._omega_m - self._b
+
+    def peek_attitude(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_i_b, P)`` of :meth:`peek` at ``t_s`` (new arrays): the same propagation, on
+        copies of the attitude and covariance, without copying the whole filter and making
+        an Estimate (the knowledge source reads them at every control step). A time before
+        the filter's, or not finite, raises as :meth:`peek` does."""
+        t = float(t_s)
+        if t == self.t_s:
+            return self._q.copy(), self._P.copy()
+        if not (math.isfinite(t) and t > self.t_s):
+            est = self.peek(t_s)  # raises EstimatorInputError naming the time
+            return np.array(est.x[:4]), np.array(est.P)
+        q, P = self._q.copy(), self._P.copy()
+        self._kernel_on(q, P, np.array([t]), self._omega_m[None, :])
+        return q, P
 
     def set_sun_direction_i(self, u_sun_i: np.ndarray) -> None:
         """The unit spacecraft -> Sun direction, inertial axes, that the sun-sensor updates
@@ -796,9 +813,11 @@ class AttitudeMEKF(_AttitudeFilter):
     _reset_quat = staticmethod(Q.from_rotvec)
 
     def _kernel(self, times: np.ndarray, omega_rows: np.ndarray) -> None:
-        _mekf_block(
-            self._q, self._b, self._P, self.t_s, times, omega_rows, self._var_v, self._var_u
-        )
+        self._kernel_on(self._q, self._P, times, omega_rows)
+
+    def _kernel_on(self, q, P, times: np.ndarray, omega_rows: np.ndarray) -> int:
+        _mekf_block(q, self._b, P, self.t_s, times, omega_rows, self._var_v, self._var_u)
+        return 0
 
     def _update_star(self, m: Measurement, z_b: np.ndarray, R_b: np.ndarray) -> Innovation:
         return self._apply(*self.kalman_update(m, self._P, z_b, _H_STAR, R_b))
@@ -844,10 +863,13 @@ class AttitudeUKF(_AttitudeFilter):
         return _grp_to_quat_rows(np.ascontiguousarray(dp, dtype=float)[None, :])[0]
 
     def _kernel(self, times: np.ndarray, omega_rows: np.ndarray) -> None:
-        self.n_linearised_steps += _usque_block(
-            self._q,
+        self.n_linearised_steps += self._kernel_on(self._q, self._P, times, omega_rows)
+
+    def _kernel_on(self, q, P, times: np.ndarray, omega_rows: np.ndarray) -> int:
+        return _usque_block(
+            q,
             self._b,
-            self._P,
+            P,
             self.t_s,
             times,
             omega_rows,

@@ -416,8 +416,9 @@ class CoulombCountingSoC(Estimator):
         route = self._routes.get(m.sensor_id)
         if route is None:
             return self.reject(m, "unused", "not a battery current or voltage of this estimator")
-        if np.shape(m.value) != (1,):
-            return self.reject(m, "shape", f"value of shape {np.shape(m.value)}, expected (1,)")
+        shape = m.value.shape if type(m.value) is np.ndarray else np.shape(m.value)
+        if shape != (1,):
+            return self.reject(m, "shape", f"value of shape {shape}, expected (1,)")
         code, k = route
         p, y = self._packs[k], float(m.value[0])
         if code == _CURRENT:

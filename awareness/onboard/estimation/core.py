@@ -277,7 +277,12 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
 
 def _writable(a) -> np.ndarray:
     """A writable C-contiguous float64 array (one numba signature for every caller: a
-    read-only or strided array would compile the kernel again)."""
+    read-only or strided array would compile the kernel again): ``a`` itself when it is one
+    (as np.require returns it, without np.require's ~2 us), else a copy."""
+    if type(a) is np.ndarray and a.dtype == _FLOAT64:
+        flags = a.flags
+        if flags.c_contiguous and flags.writeable:
+            return a
     return np.require(np.asarray(a, dtype=float), requirements=("C", "W"))
 
 
@@ -456,6 +461,20 @@ class Estimator:
     def _check(self, m) -> Innovation | None:
         """The generic checks; None when ``m`` passes them."""
         t = m.t_s
+        value, cov = m.value, m.cov
+        if type(t) is float and _f8(value) and _f8(cov):
+            # A Measurement's own float64 arrays (every sensor's): nothing to convert, and the
+            # sum of a single element is the element (the same finiteness, ~2 us less a sum;
+            # the battery's and sun sensors' samples, several a second).
+            if not math.isfinite(t):
+                return self.reject(m, "not_finite", f"time of validity {t!r} is not finite")
+            v = float(value[0]) if value.shape == (1,) else float(value.sum())
+            if not math.isfinite(v):  # NaN or inf anywhere (cheaper than all())
+                return self.reject(m, "not_finite", f"value {value.tolist()} is not finite")
+            c = float(cov[0, 0]) if cov.shape == (1, 1) else float(cov.sum())
+            if not math.isfinite(c):
+                return self.reject(m, "not_finite", "its covariance is not finite")
+            return self._check_use(m, t)
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -471,6 +490,10 @@ class Estimator:
             return self.reject(m, "not_finite", f"value {value.tolist()} is not finite")
         if not math.isfinite(float(cov.sum())):
             return self.reject(m, "not_finite", "its covariance is not finite")
+        return self._check_use(m, t)
+
+    def _check_use(self, m, t: float) -> Innovation | None:
+        """The checks after the numbers' (:meth:`_check`): valid, not a duplicate, in order."""
         if not m.valid:
             return self.reject(m, "invalid", "the sensor flagged the sample invalid")
         # a repeat is named as such, whether or not the filter has moved on since
@@ -481,6 +504,14 @@ class Estimator:
                 m, "out_of_order", f"t_s {t!r} is before the filter's time {self.t_s!r}"
             )
         return None
+
+
+def _f8(a) -> bool:
+    """Whether ``a`` is a float64 ndarray (what :meth:`Estimator._check` need not convert)."""
+    return type(a) is np.ndarray and a.dtype == _FLOAT64
+
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 def time_key(m) -> float:

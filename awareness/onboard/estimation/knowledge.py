@@ -114,16 +114,35 @@ class EstimatedKnowledge:
         self, t_s: float, measurements: Sequence[Measurement], last_commands: Sequence[Command]
     ) -> Knowledge:
         self._book_commands(t_s, last_commands)
-        gyro: list[Measurement] = []  # gathered, to propagate in one block
-        wanted = map(self._current_from_its_start, self._wanted(measurements))
-        for m in sorted(wanted, key=_order_key):
+        gathered = self._gather(measurements)
+        if gathered is None:  # a plain sequence, or reports the column path does not take
+            ordered = sorted(
+                map(self._current_from_its_start, self._wanted(measurements)), key=_order_key
+            )
+            gyro = [m for m in ordered if m.sensor_id == "gyro"]
+            others = [m for m in ordered if m.sensor_id != "gyro"]
+            self._route(others, _GyroList(gyro))
+        else:
+            others, gyro = gathered
+            others.sort(key=time_key)  # stable: as _order_key among the non-gyro reports
+            self._route(others, gyro)
+        self._commit_orbit(t_s)
+        self._t = t_s
+        return self._knowledge(t_s)
+
+    # --- pieces ---------------------------------------------------------------------------
+
+    def _route(self, others: list[Measurement], gyro: _GyroList | _GyroColumns) -> None:
+        """Route the non-gyro measurements, in time order, to the filters; the gyro samples
+        carry the attitude to each star tracker or sun sensor update first. The order is that
+        of all of them sorted by :func:`_order_key` (a gyro sample at or before a report's
+        time goes first): ``gyro.take(t)`` hands over the gyro samples not yet used whose time
+        key is at most ``t``, in their sorted order."""
+        for m in others:
             group = _sensor_group(m.sensor_id)
-            if group == "gyro":
-                gyro.append(m)
-                continue
             if group in _DECIMATED:
                 if self._due(m, group):  # the gyro carries the attitude to it first
-                    self._flush_gyro(gyro)
+                    self._flush_gyro(gyro.take(time_key(m)))
                     if group == "sun_sensor":
                         self.attitude.set_sun_direction_i(self._u_sun_i())
                     self.attitude.update(m)
@@ -140,12 +159,7 @@ class EstimatedKnowledge:
                 v = _reading(m)
                 if v is not None:
                     self._data_stored = v
-        self._flush_gyro(gyro)
-        self._commit_orbit(t_s)
-        self._t = t_s
-        return self._knowledge(t_s)
-
-    # --- pieces ---------------------------------------------------------------------------
+        self._flush_gyro(gyro.take(math.inf))
 
     def _wanted(self, measurements) -> list[Measurement]:
         """The measurements this step can use: a MeasurementBlock's rows
@@ -155,7 +169,8 @@ class EstimatedKnowledge:
         run here on a copy of its state, over each sensor's reports in time order, as the
         update loop meets them (a report it refuses never changes that state, so leaving it
         out changes no decision). Reports of one sensor out of time order: every one is kept
-        (the update loop sorts them)."""
+        (the update loop sorts them). The reference of :meth:`_gather`, which also reads the
+        gyro rows as columns (the path for reports :meth:`_gather` does not take)."""
         parts = getattr(measurements, "parts", None)
         if parts is None:
             return list(measurements)
@@ -175,13 +190,7 @@ class EstimatedKnowledge:
                 out.append(x)
                 continue
             ids, t_s = x.sensor_ids, x.t_s
-            plan = self._plans.get(ids)
-            if plan is None:  # the rows that feed a filter, and their groups (few layouts)
-                if len(self._plans) >= 512:  # (dropouts make more: keep the cache bounded)
-                    self._plans.clear()
-                groups = [(i, _sensor_group(sid)) for i, sid in enumerate(ids)]
-                plan = self._plans[ids] = [(i, g) for i, g in groups if g != "other"]
-            for i, group in plan:
+            for i, group in self._plan(ids)[2]:
                 if group in _DECIMATED:
                     sid = ids[i]
                     t = float(t_s[i])
@@ -194,6 +203,102 @@ class EstimatedKnowledge:
                         continue
                 out.append(x[i])
         return out
+
+    def _plan(self, ids: tuple) -> tuple:
+        """What a block of these sensor ids holds: ``(gyro rows, other rows that feed a
+        filter as (row, group), both)``, cached (there are few layouts)."""
+        plan = self._plans.get(ids)
+        if plan is None:
+            if len(self._plans) >= 512:  # (dropouts make more: keep the cache bounded)
+                self._plans.clear()
+            groups = [(i, _sensor_group(sid)) for i, sid in enumerate(ids)]
+            used = [(i, g) for i, g in groups if g != "other"]
+            gyro = np.array([i for i, g in used if g == "gyro"], dtype=np.intp)
+            rest = [(i, g) for i, g in used if g != "gyro"]
+            plan = self._plans[ids] = (gyro if gyro.size else None, rest, used)
+        return plan
+
+    def _gather(self, measurements) -> tuple[list[Measurement], _GyroColumns] | None:
+        """:meth:`_wanted` for Reports, but the gyro rows are read as columns
+        (:class:`_GyroColumns`, no Measurement made of a sample that propagates), the battery
+        currents are stamped at their period's start (:meth:`_current_from_its_start`) and
+        the rows of sensors no filter reads are left out: ``(the other wanted measurements in
+        the reports' order, the gyro samples)``. None for what this path does not take: not
+        Reports, reports of a decimated sensor out of time order, or gyro reports that are
+        not float64 rows of 3 rates at float times (the update then takes :meth:`_wanted`'s
+        measurements, whose gyro samples make the same calls one by one)."""
+        parts = getattr(measurements, "parts", None)
+        if parts is None:
+            return None
+        out: list[Measurement] = []
+        gyro: list[tuple] = []  # (times, rates, valid, sources) of each gyro part
+        next_use = dict(self._next_use)
+        last_t: dict[str, float] = {}
+        st_period, sun_period = self._update_period("star_tracker"), self._update_period("")
+        current_period = self.design.sensors.battery_current.period_s
+        for x in parts:
+            if type(x) is not MeasurementBlock:
+                sid = x.sensor_id
+                group = _sensor_group(sid)
+                if group == "gyro":
+                    t, w = x.t_s, x.value
+                    if not (isinstance(t, float) and _rates(w)):
+                        return None
+                    gyro.append((np.array([t]), np.array([w]), np.array([bool(x.valid)]), [x]))
+                    continue
+                if group in _DECIMATED:
+                    t = time_key(x)
+                    if t < last_t.get(sid, -math.inf):
+                        return None
+                    last_t[sid] = t
+                    if t < next_use.get(sid, -math.inf):  # _slot refuses it, usable or not
+                        continue
+                    if _usable(x, t):
+                        period = st_period if group == "star_tracker" else sun_period
+                        next_use[sid] = t + period - 1e-9
+                elif group == "other":
+                    continue
+                elif group == "battery":
+                    x = self._current_from_its_start(x)
+                out.append(x)
+                continue
+            ids, t_s, valid, values = x.sensor_ids, x.t_s, x.valid, x.values
+            rows, plan, _ = self._plan(ids)
+            if rows is not None:
+                if not (_rates(values, 2) and isinstance(t_s, np.ndarray)):
+                    return None
+                if t_s.dtype != np.float64:
+                    return None
+                gyro.append((t_s[rows], values[rows], np.asarray(valid)[rows] != 0, (x, rows)))
+            for i, group in plan:
+                sid = ids[i]
+                if group in _DECIMATED:
+                    t = float(t_s[i])
+                    t = t if math.isfinite(t) else -math.inf  # as time_key
+                    if t < last_t.get(sid, -math.inf):
+                        return None
+                    last_t[sid] = t
+                    if t < next_use.get(sid, -math.inf):  # _slot refuses it, usable or not
+                        continue
+                    if bool(valid[i]) and t > -math.inf and _finite_sum(values[i]):
+                        period = st_period if group == "star_tracker" else sun_period
+                        next_use[sid] = t + period - 1e-9
+                elif group == "battery" and sid.startswith("battery_current_"):
+                    t = float(t_s[i])
+                    if math.isfinite(t):  # stamped at its period's start (as the method)
+                        out.append(
+                            Measurement.trusted(
+                                t - current_period,
+                                sid,
+                                values[i],
+                                x.covs[i],
+                                float(x.t_avail_s[i]),
+                                bool(valid[i]),
+                            )
+                        )
+                        continue
+                out.append(x[i])
+        return out, _GyroColumns(gyro)
 
     def _slot(self, next_use: dict, sensor_id: str, group: str, t: float, usable: bool) -> bool:
         """The decimation rule of the star trackers and sun sensors: a sensor's first sample at
@@ -270,22 +375,34 @@ class EstimatedKnowledge:
         t = time_key(m)
         return self._slot(self._next_use, m.sensor_id, group, t, _usable(m, t))
 
-    def _flush_gyro(self, rows: list[Measurement]) -> None:
-        """Propagate the attitude over the gyro samples gathered (one compiled block; the filter
-        itself falls back to sample by sample and records any it rejects)."""
+    def _flush_gyro(self, rows) -> None:
+        """Propagate the attitude over the gyro samples handed over (``rows``: a list of
+        Measurements, or ``(times, rates, valid, invalid Measurements)`` columns from
+        :class:`_GyroColumns`): one compiled block of the valid ones, after an update on each
+        invalid one (rejected as "invalid", with its record; the filter itself falls back to
+        sample by sample and records any it rejects)."""
         if not rows:
             return
-        good = [m for m in rows if m.valid]
-        for m in rows:
-            if not m.valid:
+        if type(rows) is tuple:
+            t, w, invalid = rows
+            for m in invalid:
                 self.attitude.update(m)  # rejected as "invalid", with its record
-        if good:
+        else:
+            good = [m for m in rows if m.valid]
+            for m in rows:
+                if not m.valid:
+                    self.attitude.update(m)  # rejected as "invalid", with its record
+            if not good:
+                rows.clear()
+                return
             w = np.array([m.value for m in good])
-            self.attitude.propagate_gyro_block(np.array([m.t_s for m in good]), w)
+            t = np.array([m.t_s for m in good])
+            rows.clear()
+        if t.size:
+            self.attitude.propagate_gyro_block(t, w)
             if np.all(np.isfinite(w)):
                 self._omega_sum += (w - self.attitude.bias_rad_s).sum(axis=0)
-                self._omega_n += len(good)
-        rows.clear()
+                self._omega_n += t.size
 
     def _current_from_its_start(self, m: Measurement) -> Measurement:
         """A battery current sample is the mean over the sample period that ends at its time tag
@@ -343,7 +460,12 @@ class EstimatedKnowledge:
         return r, v, r_sb, v_sb, est.P[:6, :6]
 
     def _knowledge(self, t_s: float) -> Knowledge:
-        att = self.attitude.peek(t_s)
+        peek = getattr(self.attitude, "peek_attitude", None)
+        if peek is None:
+            att = self.attitude.peek(t_s)
+            q, P_att = np.array(att.x[:4]), np.array(att.P)
+        else:  # the same numbers, without a copy of the filter
+            q, P_att = peek(t_s)
         if self._omega_n:
             omega = self._omega_sum / self._omega_n  # the mean rate over the control period
             self._omega_sum = np.zeros(3)
@@ -363,7 +485,7 @@ class EstimatedKnowledge:
         return Knowledge(
             t_s=t_s,
             source=self.label,
-            q_i_b=np.array(att.x[:4]),
+            q_i_b=q,
             omega_b=np.asarray(omega, dtype=float),
             wheel_speeds_rad_s=self._wheel_speeds.copy(),
             r_sc_sun_i=r,
@@ -376,7 +498,7 @@ class EstimatedKnowledge:
             data_stored_bytes=self._data_stored,
             sep_propellant_kg=self._propellant,
             gyro_bias_rad_s=np.array(self.attitude.bias_rad_s),
-            P_attitude=np.array(att.P),
+            P_attitude=P_att,
             P_orbit=np.array(P_orbit),
             soc_sigma=self.battery.mean_soc_sigma,
             innovations=tuple(innovations),
@@ -434,6 +556,91 @@ def _order_key(m: Measurement) -> tuple[float, int]:
     """Time of validity (a bad time first, to be rejected), and at one time the gyro first (it
     carries the attitude to that time, where the other updates then act)."""
     return (time_key(m), 0 if m.sensor_id == "gyro" else 1)
+
+
+class _GyroList:
+    """The gyro Measurements of one step in the update loop's order (sorted by
+    :func:`_order_key`), handed over by :meth:`take`."""
+
+    __slots__ = ("_rows",)
+
+    def __init__(self, rows: list[Measurement]) -> None:
+        self._rows = rows
+
+    def take(self, t: float) -> list[Measurement]:
+        """The samples not yet taken whose time key is at most ``t``."""
+        rows = self._rows
+        j = 0
+        while j < len(rows) and time_key(rows[j]) <= t:
+            j += 1
+        out, self._rows = rows[:j], rows[j:]
+        return out
+
+
+class _GyroColumns:
+    """The gyro samples of one step as columns (EstimatedKnowledge._gather): times, rates
+    (k, 3) and validity, in the update loop's order (by time key, a bad time first as
+    -inf, stable), handed over by :meth:`take` as :meth:`EstimatedKnowledge._flush_gyro`
+    takes them. A Measurement is made only of an invalid sample (its rejection record)."""
+
+    __slots__ = ("_i", "_keys", "_order", "_parts", "t", "valid", "w")
+
+    def __init__(self, parts: list[tuple]) -> None:
+        self._parts = parts
+        self._i = 0
+        self._order = None
+        if not parts:
+            self.t = np.zeros(0)
+            self.w = np.zeros((0, 3))
+            self.valid = np.zeros(0, dtype=bool)
+        elif len(parts) == 1:
+            self.t, self.w, self.valid, _ = parts[0]
+        else:
+            self.t = np.concatenate([p[0] for p in parts])
+            self.w = np.concatenate([p[1] for p in parts])
+            self.valid = np.concatenate([p[2] for p in parts])
+        t = self.t
+        keys = np.where(np.isfinite(t), t, -math.inf)
+        if keys.size > 1 and not bool(np.all(keys[1:] >= keys[:-1])):
+            self._order = order = np.argsort(keys, kind="stable")  # as sorted(): stable
+            keys, self.t, self.w, self.valid = (
+                keys[order],
+                t[order],
+                self.w[order],
+                self.valid[order],
+            )
+        self._keys = keys
+
+    def _source(self, k: int) -> Measurement:
+        """The Measurement of sample ``k`` (of the sorted order)."""
+        if self._order is not None:
+            k = int(self._order[k])
+        for _, _, _, src in self._parts:
+            n = len(src[1]) if type(src) is tuple else len(src)
+            if k < n:
+                return src[0][int(src[1][k])] if type(src) is tuple else src[k]
+            k -= n
+        raise IndexError(k)
+
+    def take(self, t: float) -> tuple | None:
+        """``(times, rates, invalid Measurements)`` of the valid samples not yet taken whose
+        time key is at most ``t`` (None if there is none of either)."""
+        i = self._i
+        j = int(np.searchsorted(self._keys, t, side="right")) if t < math.inf else self._keys.size
+        if j <= i:
+            return None
+        self._i = j
+        valid = self.valid[i:j]
+        if bool(valid.all()):
+            return self.t[i:j], self.w[i:j], ()
+        invalid = [self._source(k) for k in range(i, j) if not valid[k - i]]
+        keep = np.flatnonzero(valid) + i
+        return self.t[keep], self.w[keep], invalid
+
+
+def _rates(w, ndim: int = 1) -> bool:
+    """Whether ``w`` is a float64 array of gyro rates: (3,) (``ndim`` 1) or (k, 3)."""
+    return type(w) is np.ndarray and w.dtype == np.float64 and w.ndim == ndim and w.shape[-1] == 3
 
 
 def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge):
