@@ -8,7 +8,9 @@ per part, microseconds per simulated second and seconds per simulated day:
   every second, the compiled attitude ticks, the orbit and link every 10 s);
 * ``sensors.history``: the fast sensors (gyro, star trackers) sampled in blocks from the
   World's attitude history; ``sensors.due``: the sensors sampled at a stretch's end (the 1 Hz
-  scalar groups, the slow ones); ``sensors.sample``: whole-suite samples (fault ticks);
+  scalar groups, the slow ones); ``sensors.hold``: the same on perfect knowledge, where the
+  groups keep each second's truth, and ``sensors.flush``: the groups' held seconds sampled in
+  one pass; ``sensors.sample``: whole-suite samples (fault ticks);
 * ``onboard.step``: the flight software's control step, its knowledge source included
   (on estimates: the filters);
 * ``world.apply``, ``recorder``: commands into the World, rows into the record;
@@ -36,6 +38,8 @@ PARTS = (
     (World, "advance", "world.advance"),
     (SensorSuite, "history_items", "sensors.history"),
     (SensorSuite, "sample_due", "sensors.due"),
+    (SensorSuite, "hold_due", "sensors.hold"),
+    (SensorSuite, "flush_groups", "sensors.flush"),
     (SensorSuite, "sample_items", "sensors.sample"),
     (ClosedLoopOnboard, "step", "onboard.step"),
     (World, "apply", "world.apply"),

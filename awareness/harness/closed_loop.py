@@ -69,8 +69,16 @@ class ClosedLoopOnboard:
         self.period_s = self.fsw.period_s
         self.estimated = knowledge_factory is not None
         self._innovations = InnovationLog() if self.estimated else None
+        self._telemetry: dict | None = None  # the FSW's telemetry since its last step
+
+    def telemetry(self) -> dict:
+        """The flight software's telemetry now (its record columns read it once a row)."""
+        if self._telemetry is None:
+            self._telemetry = self.fsw.telemetry()
+        return self._telemetry
 
     def step(self, t_s, measurements):
+        self._telemetry = None
         cmds = self.fsw.step(t_s, measurements)
         if self._innovations is not None:
             self._innovations.extend(self.fsw.last_knowledge.innovations)
@@ -86,7 +94,7 @@ class ClosedLoopOnboard:
         return [dataclasses.replace(c, source=1) for c in self._columns()]
 
     def _columns(self) -> list[Column]:
-        T = lambda key: lambda onboard: onboard.fsw.telemetry()[key]  # noqa: E731
+        T = lambda key: lambda onboard: onboard.telemetry()[key]  # noqa: E731
         return [
             Column(
                 "mode",
