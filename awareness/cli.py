@@ -116,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
         "('awareness run' does it too, when the cache lacks them; this does it ahead).",
     )
     warm.add_argument(
-        "--jobs", type=int, default=None, help="processes to compile in (default: the CPUs)"
+        "--jobs", type=int, default=None, help="at most N processes (default: the CPUs)"
     )
     warm.add_argument(
         "--force", action="store_true", help="compile again even what the cache already holds"

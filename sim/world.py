@@ -362,10 +362,12 @@ class World:
     def _ticks_to_next_event(self) -> int:
         """Ticks from now to the next slow update or fault event (at least 1)."""
         tick = self.clock.tick
-        m = min(k - tick % k for k in (self.k_power, self.k_comms, self.k_orbit))
-        j = self.ticks_to_fault_event()
-        if j is not None:
-            m = min(m, j)
+        kp, kc, ko = self.k_power, self.k_comms, self.k_orbit
+        m = min(kp - tick % kp, kc - tick % kc, ko - tick % ko)
+        if self.injector is not None:
+            j = self.ticks_to_fault_event()
+            if j is not None and j < m:
+                m = j
         return max(1, m)
 
     def _run_ticks(self, m: int, history: AttitudeHistory | None = None, row: int = 0) -> None:
@@ -397,9 +399,10 @@ class World:
         )
         self._after_ticks(m, done)
 
-    def _after_ticks(self, m: int, done: int) -> None:
-        """What follows ``m`` attitude ticks (``done`` of them finite): the wing gimbal, the
-        propellant, the clock, the orbit's sync and the faults due at the new time."""
+    def _after_ticks(self, m: int, done: int, wing_angle_rad: float | None = None) -> None:
+        """What follows ``m`` attitude ticks (``done`` of them finite): the wing gimbal (unless
+        its new angle is given: the fused second slews it), the propellant, the clock, the
+        orbit's sync and the faults due at the new time."""
         st = self.state
         dt = self.clock.dt_s
         if done < m:
@@ -410,11 +413,14 @@ class World:
         # Wing gimbal: slew towards the commanded angle at a bounded rate, the short way round
         # (a continuous-rotation drive), the angle kept in (-pi, pi]; and the propellant used.
         # Both tick by tick (compiled), so that any split of the ticks gives the same bits.
-        angle = float(st.wing_angles_rad[0])
-        if angle != self.cmd_wing_angle_rad:
-            st.wing_angles_rad[:] = A.gimbal_slew_kernel(
-                m, angle, self.cmd_wing_angle_rad, WING_GIMBAL_RATE_RAD_S * dt
-            )
+        if wing_angle_rad is not None:
+            st.wing_angles_rad[:] = wing_angle_rad
+        else:
+            angle = float(st.wing_angles_rad[0])
+            if angle != self.cmd_wing_angle_rad:
+                st.wing_angles_rad[:] = A.gimbal_slew_kernel(
+                    m, angle, self.cmd_wing_angle_rad, WING_GIMBAL_RATE_RAD_S * dt
+                )
         dm_thr = (
             self.thrusters.mass_flow_kg_s(st.thruster_forces_n) * dt
             if self._thrusters_firing
@@ -497,13 +503,15 @@ class World:
             + self._sep_power_w
             + (self.comms.transmitter_power_w if st.transmitting else 0.0)
         )
-        plates = self.disturbances.plates(float(st.wing_angles_rad[0]))
+        plates = self.disturbances.plates(float(st.wing_angles_rad[0]))  # (cached)
         f_srp, t_srp, t_dist, out = np.empty(3), np.empty(3), np.empty(3), self._fused_out
+        wing = float(st.wing_angles_rad[0])
         stage = WS.world_step_kernel(
-            0 if between else m, self.clock.dt_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i,
+            0 if between else m, self.clock.dt_s, wing, self.cmd_wing_angle_rad,
+            WING_GIMBAL_RATE_RAD_S * self.clock.dt_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i,
             st.r_sb_sun_i, st.mass_kg / self.design.wet_mass_kg, *grav,
             plates.normals_b, plates.centers_b, plates.c_cross_n_m, plates.k_light_m2,
-            plates.k_specular_m2, plates.k_diffuse_m2, *hf, float(st.wing_angles_rad[0]), age,
+            plates.k_specular_m2, plates.k_diffuse_m2, *hf, age,
             *arr, st.array_power_w, st.array_voltage_v, st.array_current_a,
             st.array_temperature_k, *bus, extra, dt_power, *batt, *batt2, st.battery_soc,
             st.battery_polarization_v, st.battery_current_a, st.battery_voltage_v,
@@ -518,7 +526,7 @@ class World:
             self._events_after_slow()
             self._run_ticks(m, history, row)
             return
-        (irradiance, p_in, p_loads, shortfall, bus_v, status, k, done) = out.tolist()
+        (irradiance, p_in, p_loads, shortfall, bus_v, status, k, done, wing_end) = out.tolist()
         st.irradiance_w_m2 = irradiance
         st.srp_force_i = self._srp_force_i = f_srp
         st.srp_torque_b = t_srp
@@ -539,7 +547,7 @@ class World:
             self._events_after_slow()
             self._run_ticks(m, history, row)
         else:
-            self._after_ticks(m, int(done))
+            self._after_ticks(m, int(done), wing_end)
 
     def run(self, duration_s: float, callback=None) -> None:
         """Step for ``duration_s`` (rounded to whole ticks); ``callback(world)`` after each tick

@@ -22,7 +22,7 @@ import math
 import numba
 import numpy as np
 
-from sim.models.attitude import propagate_kernel
+from sim.models.attitude import gimbal_slew_kernel, propagate_kernel
 from sim.models.constants import AU_M, C_M_S, SOLAR_IRRADIANCE_1AU_W_M2
 from sim.models.gravity import gg_torque_kernel
 from sim.models.power import bus_step_kernel, solar_arrays_kernel
@@ -36,23 +36,26 @@ STAGE_BUS = 3  # the bus or a battery was refused (``out`` holds the kernel's st
 
 #: Slots of ``out``.
 OUT_IRRADIANCE, OUT_P_IN, OUT_P_LOADS, OUT_SHORTFALL, OUT_BUS_V = 0, 1, 2, 3, 4
-OUT_BUS_STATUS, OUT_BUS_K, OUT_TICKS_DONE = 5, 6, 7
-OUT_SIZE = 8
+OUT_BUS_STATUS, OUT_BUS_K, OUT_TICKS_DONE, OUT_WING = 5, 6, 7, 8
+OUT_SIZE = 9
 
 
 @numba.njit(cache=True)
 def world_step_kernel(
-    n_ticks, dt, q, w, ws, r_sc, r_sb, mass_scale, gm_sun, gm_sb,
+    n_ticks, dt, wing_angle, wing_command, wing_step, q, w, ws, r_sc, r_sb, mass_scale, gm_sun,
+    gm_sb,
     cells_on, positions, radii2, moments, moment_sum,
     normals, centers, arms, k_light, k_specular, k_diffuse,
-    hf, wing_angle, age, geom, apar, cells, thermal, p_arr, v_arr, i_arr, t_arr, cos_arr, st_arr,
+    hf, age, geom, apar, cells, thermal, p_arr, v_arr, i_arr, t_arr, cos_arr, st_arr,
     converter_hf, cpar, ratings, loads_on, extra_load, dt_power, hf_batt, bpar, soc_tab,
     ocv_tab, capacity_scale, voltage_offset, throughput, soc, v1, current, voltage, capacity,
     cmd, limits, friction, alive, max_speed, torque_thr, J, K, axes, inertia, tau_out,
     q_hist, w_hist, h0,
     u_sun, f_srp, t_srp, t_dist, out,
 ):  # fmt: skip
-    """One power step's update and ``n_ticks`` attitude ticks after it (see the module doc).
+    """One power step's update and ``n_ticks`` attitude ticks after it (see the module doc);
+    then the wing gimbal's slew over the ticks from ``wing_angle`` towards ``wing_command``
+    (sim.models.attitude.gimbal_slew_kernel), the new angle into ``out[OUT_WING]``.
 
     In place: the attitude, body rate and wheel speeds (``q``, ``w``, ``ws``, ``tau_out``, the
     history rows from ``h0`` if ``h0 >= 0``), the arrays' outputs, the batteries' state;
@@ -125,6 +128,10 @@ def world_step_kernel(
         n_ticks, dt, q, w, ws, cmd, limits, friction, alive, max_speed, T, J, K, axes, inertia,
         tau_out, q_hist, w_hist, h0,
     )  # fmt: skip
+    # The wing gimbal over the ticks (World._after_ticks), from the angle the arrays saw.
+    if wing_angle != wing_command:
+        wing_angle = gimbal_slew_kernel(n_ticks, wing_angle, wing_command, wing_step)
+    out[OUT_WING] = wing_angle
     return STAGE_DONE
 
 
