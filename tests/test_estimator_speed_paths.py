@@ -206,3 +206,170 @@ def test_writable_returns_the_array_np_require_would():
         w = _writable(x)
         assert w.flags.c_contiguous and w.flags.writeable and w.dtype == np.float64
         np.testing.assert_array_equal(w, np.require(np.asarray(x, dtype=float), None, ("C", "W")))
+
+
+# --- round 2: the star tracker's residual, the gyro's redo, the orbit snapshot, the runs ---
+
+
+def _random_unit_quats(rng, n: int) -> np.ndarray:
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1)[:, None]
+
+
+def test_star_residual_is_error_rotvec_of_the_products():
+    from awareness.onboard.estimation.attitude import star_residual
+
+    rng = np.random.default_rng(11)
+    qs, mounts = _random_unit_quats(rng, 400), _random_unit_quats(rng, 400)
+    for k in range(400):
+        q_hat, q_b_st = qs[k], mounts[k]
+        # a reading near the estimate (the tracker's case), one far away, one exactly on it
+        near = Q.multiply(Q.multiply(q_hat, Q.from_rotvec(1e-4 * rng.normal(size=3))), q_b_st)
+        for v in (near * (1.0 + 1e-4 * rng.normal()), qs[(k + 1) % 400], Q.multiply(q_hat, q_b_st)):
+            norm = math.sqrt(float(v @ v))
+            ref = Q.error_rotvec(q_hat, Q.multiply(v / norm, Q.conjugate(q_b_st)))
+            np.testing.assert_array_equal(star_residual(q_hat, v, norm, q_b_st), ref)
+
+
+def test_redo_rate_is_the_quaternion_chain():
+    from awareness.onboard.estimation.attitude import _redo_rate
+
+    rng = np.random.default_rng(12)
+    for q in _random_unit_quats(rng, 300):
+        b, w_old, w_new = (1e-3 * rng.normal(size=3) for _ in range(3))
+        for tau in (0.05, 1e-7, 0.0):  # the exact branch, the series branch, no rotation
+            ref = Q.normalize(
+                Q.multiply(
+                    Q.multiply(q, Q.from_rotvec((b - w_old) * tau)),
+                    Q.from_rotvec((w_new - b) * tau),
+                )
+            )
+            np.testing.assert_array_equal(_redo_rate(q, b, w_old, w_new, tau), ref)
+
+
+def test_star_noise_cached_is_computed():
+    from awareness.onboard.estimation.core import symmetrize
+
+    f = _filter(AttitudeMEKF)
+    name = DESIGN.star_trackers[0].name
+    R = f._mounts[name][1]
+    rng = np.random.default_rng(13)
+    for _ in range(3):
+        A = rng.normal(size=(3, 3))
+        cov = 1e-8 * (A @ A.T + np.eye(3))
+        for c in (cov, cov.copy(), np.asfortranarray(cov), cov.astype(np.float32)):
+            np.testing.assert_array_equal(f._star_noise(name, R, c), symmetrize(R @ c @ R.T))
+    assert len(f._star_noises) == 3  # one per covariance (Fortran order and float32 not kept)
+
+
+def test_rejection_records_carry_the_default_empty_innovation():
+    from awareness.onboard.estimation.core import Innovation
+
+    f = _filter(AttitudeMEKF)
+    rec = f.update(Measurement.trusted(T0 + 1.0, "no_such_sensor", np.ones(1), np.eye(1), T0, True))
+    ref = Innovation(rec.t_s, rec.sensor_id, rec.estimator, False, rec.reason, rec.detail)
+    assert rec.reason == "unused" and _records([rec]) == _records([ref])
+    for a, b in ((rec.nu, ref.nu), (rec.S, ref.S)):
+        assert a.shape == b.shape and a.dtype == b.dtype and not a.flags.writeable
+
+
+def test_the_decimated_voltage_detail_follows_the_period():
+    ek = estimated_knowledge(DESIGN, SC, T0, _initial())
+    b = ek.battery
+    cov = np.array([[1e-4]])
+    for k, period in enumerate((10.0, 10.0, 30.0, 7.5)):
+        b.voltage_period_s = period
+        b._packs[0].t_voltage = T0 + 10.0 * k + 1.0
+        t = T0 + 10.0 * k + 1.5
+        rec = b.update(Measurement.trusted(t, "battery_voltage_1", np.array([8.0]), cov, t, True))
+        assert rec.reason == "unused"
+        assert rec.detail == f"battery_voltage_1: decimated (one every {period} s)"
+
+
+def test_orbit_snapshot_in_floats_is_the_numpy_step():
+    s = with_overrides(SC, estimation={"orbit_filter": "ukf"})
+    for scenario in (SC, s):
+        ek = estimated_knowledge(DESIGN, scenario, T0, _initial())
+        rng = np.random.default_rng(14)
+        for k in range(1, 6):
+            ek.update(T0 + k, _step_reports(k, rng), [])
+        ek._throttle = 0.7  # a thrust in the acceleration
+        ek.orbit.predict(T0 + 4.0)
+        for t in (ek.orbit.t_s, T0 + 4.5, T0 + 11.0):  # dt 0, then the Taylor step
+            a, b = ek._orbit_at(t), ek._orbit_at_reference(t)
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(
+            ek._u_sun_i(),
+            -ek.orbit.estimate.x[:3]
+            / math.sqrt(float(ek.orbit.estimate.x[:3] @ ek.orbit.estimate.x[:3])),
+        )
+
+
+def _fields(m: Measurement) -> tuple:
+    b = np.float64  # the times by their bits (a NaN time equals itself)
+    return (b(m.t_s).tobytes(), m.sensor_id, m.value.tobytes(), m.cov.tobytes(),
+            b(m.t_avail_s).tobytes(), m.valid)  # fmt: skip
+
+
+def test_decimated_runs_take_the_rows_the_row_by_row_rule_takes():
+    """EstimatedKnowledge._gather's runs of one decimated sensor's rows (bisection on the
+    decimation time) against _wanted (the rule row by row): several slots in one block, two
+    sensors interleaved and in runs, invalid, non-finite and out-of-order rows, and a second
+    block of the same sensor; the battery currents stamped at their period's start."""
+    rng = np.random.default_rng(15)
+    st = DESIGN.star_trackers[0]
+    q_st = Q.multiply(Q0, st.q_b_st)
+    face = [f"sun_sensor_{f}" for f in DESIGN.sun_sensor_normals_b][:2]
+    for period_st in (0.25, 1.0):
+        s = with_overrides(
+            SC, estimation={"star_tracker_update_s": period_st, "sun_sensor_update_s": 0.3}
+        )
+        ek = estimated_knowledge(DESIGN, s, T0, _initial())
+        n_checked = 0
+        for k in range(1, 40):
+            t1 = T0 + k
+            n = 20
+            ticks = list(t1 - 1.0 + 0.05 * np.arange(1, n + 1))
+            valid = list(rng.random(n) > 0.2)
+            vals = [q_st] * n
+            if k % 3 == 0:  # a NaN time first (in order: its key is -inf)
+                ticks[0] = math.nan
+            if k % 7 == 0:  # ... or anywhere (then mostly out of order)
+                ticks[int(rng.integers(n))] = math.nan
+            if k % 4 == 0:
+                vals = list(vals)
+                vals[int(rng.integers(n))] = np.array([math.inf, 0, 0, 1.0])
+            if k % 11 == 0:  # out of time order: both paths read every row (None / all)
+                ticks[5], ticks[6] = ticks[6], ticks[5]
+            ids = [st.name] * n
+            # two sun sensors interleaved, then each in a run
+            sun_ids = [face[0], face[1]] * 3 + [face[0]] * 3 + [face[1]] * 3
+            sun_t = sorted(t1 - 1.0 + rng.random(len(sun_ids)))
+            sun_t = [
+                sun_t[i] for i in np.argsort([sid != face[0] for sid in sun_ids], kind="stable")
+            ]
+            sun_t = sorted(sun_t[: sun_ids.count(face[0])]), sorted(sun_t[sun_ids.count(face[0]) :])
+            it = {face[0]: iter(sun_t[0]), face[1]: iter(sun_t[1])}
+            sun_times = [next(it[sid]) for sid in sun_ids]
+            hk = ["battery_current_1", "battery_voltage_1", "wheel_tach_1", "bus_voltage"]
+            hk_t = [t1, t1, math.nan if k % 5 == 0 else t1, t1]
+            parts = [
+                _block(ticks[:10], ids[:10], vals[:10], [1e-10 * np.eye(3)] * 10, valid[:10]),
+                _block(sun_times, sun_ids, [[0.5]] * len(sun_ids),
+                       [np.array([[1e-4]])] * len(sun_ids), rng.random(len(sun_ids)) > 0.2),
+                _block(hk_t, hk, [[1.5], [8.2], [3.0], [28.0]], [np.array([[1e-4]])] * 4,
+                       [True, True, k % 2 == 0, True]),
+                _block(ticks[10:], ids[10:], vals[10:], [1e-10 * np.eye(3)] * 10, valid[10:]),
+            ]  # fmt: skip
+            reports = Reports(parts)
+            got = ek._gather(reports)
+            ref = ek._wanted(reports)
+            if got is None:
+                assert len(ref) == len(reports)  # out of order (a NaN time is -inf): every report
+            else:
+                ref = [ek._current_from_its_start(m) for m in ref if m.sensor_id != "gyro"]
+                assert [_fields(m) for m in got[0]] == [_fields(m) for m in ref], k
+                n_checked += 1
+            ek.update(t1, reports, [])  # moves the decimation on, as the closed loop does
+        assert n_checked >= 25

@@ -116,6 +116,7 @@ _GRP_A = 1.0
 _GRP_F = 2.0 * (_GRP_A + 1.0)
 #: Tolerance on the norm of a reported quaternion (trackers report unit quaternions).
 _UNIT_TOL = 1e-3
+_FLOAT64 = np.dtype(np.float64)
 _EMPTY_NU = readonly(np.zeros(0))
 _EMPTY_S = readonly(np.zeros((0, 0)))
 _ZERO3x3 = readonly(np.zeros((3, 3)))
@@ -409,6 +410,46 @@ def _grp_rotate_inverse_rows(X: np.ndarray, s_b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _qmul_floats(p, q) -> tuple[float, float, float, float]:
+    """Q.multiply of two quaternions given as 4 floats each: the same expression, in plain
+    floats (no arrays made: the chains below would make one per product)."""
+    px, py, pz, pw = p
+    qx, qy, qz, qw = q
+    return (
+        pw * qx + qw * px + py * qz - pz * qy,
+        pw * qy + qw * py + pz * qx - px * qz,
+        pw * qz + qw * pz + px * qy - py * qx,
+        pw * qw - px * qx - py * qy - pz * qz,
+    )
+
+
+def star_residual(q_hat: np.ndarray, v: np.ndarray, norm: float, q_b_st: np.ndarray) -> np.ndarray:
+    """The star tracker's residual rotation ``z_b`` (body axes) with
+    ``(v / norm) (x) q_b_st^-1 = q_hat (x) exp(z_b)``: the numbers of
+    ``Q.error_rotvec(q_hat, Q.multiply(v / norm, Q.conjugate(q_b_st)))`` (the reference;
+    tests/test_estimator_speed_paths.py pins the two), with the conjugates and products in
+    plain floats; Q.to_rotvec as it is (its dot product and arctan2 are numpy's, whose
+    rounding plain floats would not reproduce)."""
+    bx, by, bz, bw = q_b_st.tolist()
+    p = _qmul_floats((v / norm).tolist(), (-bx, -by, -bz, bw))  # Q.conjugate: -x, -y, -z, w
+    qx, qy, qz, qw = q_hat.tolist()
+    return Q.to_rotvec(np.array(_qmul_floats((-qx, -qy, -qz, qw), p)))
+
+
+def _redo_rate(
+    q: np.ndarray, b: np.ndarray, omega_old: np.ndarray, omega_new: np.ndarray, tau: float
+) -> np.ndarray:
+    """``normalize(q (x) exp((b - omega_old) tau) (x) exp((omega_new - b) tau))``: the numbers
+    of ``Q.normalize(Q.multiply(Q.multiply(q, Q.from_rotvec((b - omega_old) * tau)),
+    Q.from_rotvec((omega_new - b) * tau)))`` (the reference; tests pin the two), with the
+    rotation vectors element by element as numpy makes them, Q.from_rotvec and Q.normalize
+    as they are, the products in plain floats."""
+    bl, wo, wn = b.tolist(), omega_old.tolist(), omega_new.tolist()
+    undo = Q.from_rotvec([(bl[i] - wo[i]) * tau for i in range(3)]).tolist()
+    redo = Q.from_rotvec([(wn[i] - bl[i]) * tau for i in range(3)]).tolist()
+    return Q.normalize(_qmul_floats(_qmul_floats(q.tolist(), undo), redo))
+
+
 def merwe_weights(
     n: int, alpha: float, beta: float, kappa: float
 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -555,6 +596,7 @@ class _AttitudeFilter(Estimator):
         self._omega_m = w0 + self._b  # the raw rate the extrapolation holds
         self._t_gyro_s = self.t_s
         self._u_sun_i: np.ndarray | None = None
+        self._star_noises: dict[tuple[str, bytes], np.ndarray] = {}  # _star_noise's
 
     @classmethod
     def from_design(
@@ -710,9 +752,7 @@ class _AttitudeFilter(Estimator):
     def _gyro(self, t: np.ndarray, w: np.ndarray) -> None:
         tau = self.t_s - self._t_gyro_s
         if tau > 0.0:  # extrapolated past the last gyro sample: undo that stretch, redo it
-            undo = Q.from_rotvec((self._b - self._omega_m) * tau)
-            redo = Q.from_rotvec((w[0] - self._b) * tau)
-            self._q = Q.normalize(Q.multiply(Q.multiply(self._q, undo), redo))
+            self._q = _redo_rate(self._q, self._b, self._omega_m, w[0], tau)
         self._kernel(t, w)
         self.t_s = self._t_gyro_s = float(t[-1])
         self._omega_m = w[-1].copy()
@@ -744,8 +784,23 @@ class _AttitudeFilter(Estimator):
             return self.reject(m, "shape", f"not a unit quaternion (norm {norm:.6g})")
         q_b_st, R_b_st = mount
         # q_meas (x) q_b_st^-1 = q_hat (x) exp(z_b): the residual rotation, body axes.
-        z_b = Q.error_rotvec(self._q, Q.multiply(v / norm, Q.conjugate(q_b_st)))
-        return self._update_star(m, z_b, symmetrize(R_b_st @ cov @ R_b_st.T))
+        z_b = star_residual(self._q, v, norm, q_b_st)
+        return self._update_star(m, z_b, self._star_noise(m.sensor_id, R_b_st, cov))
+
+    def _star_noise(self, sensor_id: str, R_b_st: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        """``R_b_st cov R_b_st^T`` (symmetrised): a star tracker's noise in body axes. A
+        tracker reports the same datasheet covariance sample after sample, so the product of
+        a float64 C-contiguous ``cov`` is kept by its bytes (the same numbers in give the
+        same numbers out); the array returned is the filter's own (the update only reads it)."""
+        if not (type(cov) is np.ndarray and cov.dtype == _FLOAT64 and cov.flags.c_contiguous):
+            return symmetrize(R_b_st @ cov @ R_b_st.T)
+        key = (sensor_id, cov.tobytes())
+        R_b = self._star_noises.get(key)
+        if R_b is None:
+            if len(self._star_noises) >= 64:  # (a covariance that changes: keep it bounded)
+                self._star_noises.clear()
+            R_b = self._star_noises[key] = symmetrize(R_b_st @ cov @ R_b_st.T)
+        return R_b
 
     def _sun_sensor(self, m: Measurement) -> Innovation:
         n_b = self._normals.get(m.sensor_id)

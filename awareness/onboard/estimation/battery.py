@@ -282,6 +282,7 @@ class CoulombCountingSoC(Estimator):
             for k in range(n)
             for kind, code in (("current", _CURRENT), ("voltage", _VOLTAGE))
         }
+        self._decimated_text: tuple[float, str] | None = None  # _decimated_detail's
         # The energy-balance prediction: SoC per pack at time _eb_t, powers from then on.
         self._eb_soc, self._eb_t, self._eb_p = list(z0), self.t_s, (0.0, 0.0)
 
@@ -429,7 +430,7 @@ class CoulombCountingSoC(Estimator):
         if not self.voltage_updates:
             return self.reject(m, "unused", "voltage updates are off")
         if m.t_s - p.t_voltage < self.voltage_period_s:
-            return self.reject(m, "unused", f"decimated (one every {self.voltage_period_s} s)")
+            return self.reject(m, "unused", self._decimated_detail())
         bpar, soc_tab, ocv_tab = self._kargs
         ocv = P.ocv_kernel(p.z, bpar, soc_tab, ocv_tab)
         slope = (
@@ -451,6 +452,15 @@ class CoulombCountingSoC(Estimator):
             p.t_voltage = float(m.t_s)
             p.project()
         return rec
+
+    def _decimated_detail(self) -> str:
+        """The detail of a voltage sample rejected as decimated (nine in ten of them: the
+        sentence is made once per ``voltage_period_s``, not once a sample)."""
+        period = self.voltage_period_s
+        cached = self._decimated_text
+        if cached is None or cached[0] != period:
+            cached = self._decimated_text = (period, f"decimated (one every {period} s)")
+        return cached[1]
 
     def _mean(self) -> np.ndarray:
         return np.array([v for p in self._packs for v in (p.z, p.b, p.v)])

@@ -137,6 +137,11 @@ class Innovation:
         return int(self.nu.size)
 
 
+#: The ``nu`` and ``S`` of a measurement rejected before it had an innovation: the values of
+#: Innovation's defaults, one pair for all (read-only and empty: no record can change them).
+_NO_INNOVATION = {"nu": readonly(np.zeros(0)), "S": readonly(np.zeros((0, 0)))}
+
+
 def chi2_gate(dof: int, probability: float | None) -> float:
     """The NIS threshold of a ``dof``-dimensional innovation at ``probability`` (inf: no gate)."""
     if probability is None:
@@ -349,6 +354,13 @@ class Estimator:
             self.t_s, readonly(self._mean()), readonly(self._cov()), self.labels, self.P_labels
         )
 
+    def state_view(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(t_s, x, P)``: the numbers of :attr:`estimate` without its read-only copies (the
+        knowledge source reads a few of them at every control step). The arrays are the
+        filter's own: read them at once, never write them, never keep them (the next call
+        may change them in place)."""
+        return self.t_s, self._mean(), self._cov()
+
     def predict(self, t_s: float, u=None) -> Estimate:
         """Propagate to ``t_s`` [s TDB] (``u``: the control input over the interval, in the
         subclass's terms) and return the estimate. ``t_s`` before the filter's time raises
@@ -409,7 +421,7 @@ class Estimator:
     def reject(self, m, reason: str, detail: str, nu=None, S=None, stats=None) -> Innovation:
         """An Innovation rejecting ``m`` for ``reason`` (one of REJECT_REASONS)."""
         assert reason in REJECT_REASONS, reason
-        kw = {}
+        kw = _NO_INNOVATION  # the dataclass's empty defaults, shared (empty: nothing to write)
         if nu is not None:
             kw = {"nu": readonly(nu), "S": readonly(S)}
             if stats is not None:

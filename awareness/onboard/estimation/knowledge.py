@@ -27,6 +27,7 @@ the Sun's and the body's gravity (over at most ~11 s: 0.5 |da/dt| dt^3 / 3 is be
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections.abc import Sequence
 
 import numpy as np
@@ -49,6 +50,20 @@ def _sensor_group(sensor_id: str) -> str:
     if group is None:
         group = _GROUPS[sensor_id] = _group_of(sensor_id)
     return group
+
+
+_COUNT_KEYS: dict[tuple[str, str], str] = {}
+
+
+def _count_key(sensor_id: str, reason: str) -> str:
+    """``"<sensor group>:<reason or ok>"``, the key of EstimatedKnowledge.counts (made once
+    per sensor and reason: a few records a second)."""
+    key = _COUNT_KEYS.get((sensor_id, reason))
+    if key is None:
+        if len(_COUNT_KEYS) >= 4096:  # (arbitrary ids or reasons: keep the cache bounded)
+            _COUNT_KEYS.clear()
+        key = _COUNT_KEYS[sensor_id, reason] = f"{_sensor_group(sensor_id)}:{reason or 'ok'}"
+    return key
 
 
 def _group_of(sensor_id: str) -> str:
@@ -151,7 +166,11 @@ class EstimatedKnowledge:
             elif group == "battery":
                 self.battery.update(m)
             elif group == "wheel_tach":
-                k = _wheel_index(m.sensor_id)
+                k = _WHEELS.get(m.sensor_id)
+                if k is None:
+                    if len(_WHEELS) >= 4096:  # (arbitrary ids: keep the cache bounded)
+                        _WHEELS.clear()
+                    k = _WHEELS[m.sensor_id] = _wheel_index(m.sensor_id)
                 v = _reading(m)
                 if v is not None and 0 <= k < self._wheel_speeds.size:
                     self._wheel_speeds[k] = v
@@ -215,8 +234,32 @@ class EstimatedKnowledge:
             used = [(i, g) for i, g in groups if g != "other"]
             gyro = np.array([i for i, g in used if g == "gyro"], dtype=np.intp)
             rest = [(i, g) for i, g in used if g != "gyro"]
-            plan = self._plans[ids] = (gyro if gyro.size else None, rest, used)
+            plan = self._plans[ids] = (
+                gyro if gyro.size else None,
+                rest,
+                used,
+                self._runs(ids, rest),
+            )
         return plan
+
+    def _runs(self, ids: tuple, rest: list[tuple[int, str]]) -> list[tuple]:
+        """The rows ``rest`` of a block as :meth:`_gather` reads them, in their order: each
+        longest stretch of rows of one decimated sensor as ``(_RUN_DECIMATED, sensor id, rows,
+        whether a star tracker)``, every other row as ``(_RUN_ROW, row, sensor id, whether a battery
+        current)``."""
+        runs: list[tuple] = []
+        for i, group in rest:
+            sid = ids[i]
+            if group in _DECIMATED:
+                last = runs[-1] if runs else None
+                if last is not None and last[0] is _RUN_DECIMATED and last[1] == sid:
+                    last[2].append(i)
+                else:
+                    runs.append((_RUN_DECIMATED, sid, [i], group == "star_tracker"))
+            else:
+                current = group == "battery" and sid.startswith("battery_current_")
+                runs.append((_RUN_ROW, i, sid, current))
+        return runs
 
     def _gather(self, measurements) -> tuple[list[Measurement], _GyroColumns] | None:
         """:meth:`_wanted` for Reports, but the gyro rows are read as columns
@@ -263,41 +306,58 @@ class EstimatedKnowledge:
                 out.append(x)
                 continue
             ids, t_s, valid, values = x.sensor_ids, x.t_s, x.valid, x.values
-            rows, plan, _ = self._plan(ids)
+            rows, _, _, runs = self._plan(ids)
             if rows is not None:
                 if not (_rates(values, 2) and isinstance(t_s, np.ndarray)):
                     return None
                 if t_s.dtype != np.float64:
                     return None
                 gyro.append((t_s[rows], values[rows], np.asarray(valid)[rows] != 0, (x, rows)))
-            for i, group in plan:
-                sid = ids[i]
-                if group in _DECIMATED:
-                    t = float(t_s[i])
-                    t = t if math.isfinite(t) else -math.inf  # as time_key
-                    if t < last_t.get(sid, -math.inf):
-                        return None
-                    last_t[sid] = t
-                    if t < next_use.get(sid, -math.inf):  # _slot refuses it, usable or not
-                        continue
-                    if bool(valid[i]) and t > -math.inf and _finite_sum(values[i]):
-                        period = st_period if group == "star_tracker" else sun_period
-                        next_use[sid] = t + period - 1e-9
-                elif group == "battery" and sid.startswith("battery_current_"):
-                    t = float(t_s[i])
-                    if math.isfinite(t):  # stamped at its period's start (as the method)
+            if not runs:
+                continue
+            # the columns as lists once (a row is then made as x[i] makes it, from the same
+            # numbers: float(t_s[i]) is float(ts[i]), bool(valid[i]) is bool(vl[i]))
+            ts, vl, ta = _as_list(t_s), _as_list(valid), _as_list(x.t_avail_s)
+            covs = x.covs
+            for run in runs:
+                if run[0] is _RUN_DECIMATED:
+                    # _slot over a run of one decimated sensor's rows: in time order (else
+                    # None, as row by row), the first row at or after next_use is taken; a
+                    # usable one moves next_use on, an unusable one leaves it (the next row
+                    # is then taken too). The rows between are refused, as row by row.
+                    _, sid, idx, star = run
+                    period = st_period if star else sun_period
+                    prev = last_t.get(sid, -math.inf)
+                    keys = []
+                    for i in idx:
+                        t = float(ts[i])
+                        t = t if math.isfinite(t) else -math.inf  # as time_key
+                        if t < prev:
+                            return None
+                        keys.append(t)
+                        prev = t
+                    last_t[sid] = prev
+                    n = len(keys)
+                    j = bisect_left(keys, next_use.get(sid, -math.inf))
+                    while j < n:
+                        i, t = idx[j], keys[j]
+                        j += 1
+                        if bool(vl[i]) and t > -math.inf and _finite_sum(values[i]):
+                            u = next_use[sid] = t + period - 1e-9
+                            j = bisect_left(keys, u, j)
                         out.append(
                             Measurement.trusted(
-                                t - current_period,
-                                sid,
-                                values[i],
-                                x.covs[i],
-                                float(x.t_avail_s[i]),
-                                bool(valid[i]),
+                                float(ts[i]), sid, values[i], covs[i], float(ta[i]), bool(vl[i])
                             )
                         )
-                        continue
-                out.append(x[i])
+                    continue
+                _, i, sid, current = run
+                t = float(ts[i])
+                if current and math.isfinite(t):  # stamped at its period's start (as the method)
+                    t -= current_period
+                out.append(
+                    Measurement.trusted(t, sid, values[i], covs[i], float(ta[i]), bool(vl[i]))
+                )
         return out, _GyroColumns(gyro)
 
     def _slot(self, next_use: dict, sensor_id: str, group: str, t: float, usable: bool) -> bool:
@@ -418,8 +478,17 @@ class EstimatedKnowledge:
 
     def _u_sun_i(self) -> np.ndarray:
         """Unit spacecraft -> Sun direction from the orbit estimate (inertial)."""
-        r = self.orbit.estimate.x[0:3]
+        r = np.array(self._orbit_state()[1][0:3])
         return -r / math.sqrt(float(r @ r))
+
+    def _orbit_state(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """The orbit filter's ``(t_s, x, P)``, read only (core.Estimator.state_view: no copies;
+        through :attr:`estimate` for a filter without it)."""
+        view = getattr(self.orbit, "state_view", None)
+        if view is None:
+            est = self.orbit.estimate
+            return est.t_s, est.x, est.P
+        return view()
 
     def _update_orbit(self, m: Measurement) -> None:
         if m.sensor_id == "nav_camera":
@@ -440,7 +509,52 @@ class EstimatedKnowledge:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(r_sc, v_sc, r_sb, v_sb) heliocentric at ``t_s`` by a second-order Taylor step from
         the orbit filter's time (module docstring), and the filter's (r, v) covariance at its
-        own time (not grown over the at most ~11 s of the step: a tenth of a percent)."""
+        own time (not grown over the at most ~11 s of the step: a tenth of a percent). New
+        arrays (the covariance a view of the filter's, to be copied).
+
+        The step in plain floats, element by element the arithmetic of
+        :meth:`_orbit_at_reference` (numpy's elementwise operations round as Python's); the
+        three dot products stay numpy's (BLAS sums in its own order)."""
+        t_f, x, P = self._orbit_state()
+        dt = t_s - t_f
+        r, v = x[0:3], x[3:6]
+        if x.size >= 12:
+            r_sb, v_sb = x[6:9], x[9:12]
+        else:
+            r_sb, v_sb = self.design.ephemeris.small_body_state_i(t_f)
+        if not dt > 0.0:
+            return np.array(r), np.array(v), np.array(r_sb), np.array(v_sb), P[:6, :6]
+        d = r - r_sb
+        s_sun = float(r @ r) ** 1.5
+        s_sb = float(d @ d) ** 1.5
+        s_b = float(r_sb @ r_sb) ** 1.5
+        gm_sun, gm_sb, mass = -GM_SUN_M3_S2, self.design.gm_small_body_m3_s2, self.mass_kg
+        rl, vl, dl = r.tolist(), v.tolist(), d.tolist()
+        rbl, vbl = r_sb.tolist(), v_sb.tolist()
+        fl = self._thrust_i().tolist()
+        out_r, out_v, out_rb, out_vb = [], [], [], []
+        for i in range(3):  # each operation as numpy's, in its order (left to right)
+            a = gm_sun * rl[i] / s_sun
+            a = a - gm_sb * dl[i] / s_sb
+            a = a + fl[i] / mass
+            out_r.append(rl[i] + vl[i] * dt + 0.5 * a * dt * dt)
+            out_v.append(vl[i] + a * dt)
+            a_b = gm_sun * rbl[i] / s_b
+            out_rb.append(rbl[i] + vbl[i] * dt + 0.5 * a_b * dt * dt)
+            out_vb.append(vbl[i] + a_b * dt)
+        return (
+            np.array(out_r),
+            np.array(out_v),
+            np.array(out_rb),
+            np.array(out_vb),
+            P[:6, :6],
+        )
+
+    def _orbit_at_reference(
+        self, t_s: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_orbit_at` in numpy arrays, from the filter's :attr:`estimate` (the
+        reference tests/test_estimator_speed_paths.py pins it to)."""
         est = self.orbit.estimate
         x = est.x
         dt = t_s - est.t_s
@@ -478,9 +592,10 @@ class EstimatedKnowledge:
             *self.orbit.drain(),
             *self.battery.drain(),
         ]
+        counts = self.counts
         for rec in innovations:
-            key = f"{_sensor_group(rec.sensor_id)}:{rec.reason or 'ok'}"
-            self.counts[key] = self.counts.get(key, 0) + 1
+            key = _count_key(rec.sensor_id, rec.reason)
+            counts[key] = counts.get(key, 0) + 1
             self._track_gating(rec)
         return Knowledge(
             t_s=t_s,
@@ -524,6 +639,10 @@ class EstimatedKnowledge:
 
 def _reading(m: Measurement) -> float | None:
     """The one finite number a valid housekeeping reading holds, or None."""
+    v = m.value
+    if type(v) is np.ndarray and v.dtype == _FLOAT64 and v.shape == (1,):  # every sensor's
+        x = float(v[0])
+        return x if m.valid and math.isfinite(x) else None
     try:
         v = np.asarray(m.value, dtype=float)
     except (TypeError, ValueError):
@@ -535,15 +654,32 @@ def _reading(m: Measurement) -> float | None:
 
 #: The sensor groups whose samples are decimated (EstimatedKnowledge._slot).
 _DECIMATED = ("star_tracker", "sun_sensor")
+#: The kinds of EstimatedKnowledge._runs.
+_RUN_DECIMATED, _RUN_ROW = "decimated", "row"
+
+
+def _as_list(a) -> list | Sequence:
+    """A column as a list (numpy's scalars cost ~0.1 us a read); a list as it is."""
+    return a.tolist() if type(a) is np.ndarray else a
 
 
 def _finite_sum(value) -> bool:
+    """Whether the sum of ``value`` is finite (no NaN or infinity in it)."""
+    if type(value) is np.ndarray and value.dtype == _FLOAT64:  # the same sum, without np.sum
+        return math.isfinite(float(value.sum()))
     return bool(np.isfinite(np.sum(value)))
+
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _usable(m: Measurement, t: float) -> bool:
     """A sample that can use up a decimation slot: valid, finite in time and value."""
     return bool(m.valid) and math.isfinite(t) and _finite_sum(m.value)
+
+
+#: sensor id -> :func:`_wheel_index` (the routing loop reads four tachometers a second).
+_WHEELS: dict[str, int] = {}
 
 
 def _wheel_index(sensor_id: str) -> int:
