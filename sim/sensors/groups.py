@@ -115,19 +115,21 @@ def _block_kernel(
 
 @numba.njit(cache=True)
 def _rows_kernel(
-    sun, buf_rows, take, u_rows, g_rows, faces, cos_fov, noise_sigma, draws, unif, t_rows, t0,
-    sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi, stuck, last, has_last, latency,
-    out,
+    k, i0, sun, buf_rows, take, u_rows, g_rows, faces, cos_fov, noise_sigma, draws, unif,
+    t_rows, t0, sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi, stuck, last,
+    has_last, latency, out,
 ):  # fmt: skip
-    """_block_kernel over held rows ``r`` (the truth ``buf_rows[r]`` or ``u_rows[r]`` and
-    ``g_rows[r]``, the draws ``draws[r]`` and ``unif[r]``, at ``t_rows[r]``), in row order, into
-    the columns ``r * members ...`` of ``out`` (3, rows * members)."""
+    """_block_kernel over the first ``k`` held rows ``r`` (the truth ``buf_rows[r]`` or
+    ``u_rows[r]`` and ``g_rows[r]``, the draws ``draws[i0 + r]`` and ``unif[i0 + r]``, at
+    ``t_rows[r]``), in row order, into the columns ``r * members ...`` of ``out``
+    (3, k * members)."""
     m = draws.shape[1]
-    for r in range(t_rows.shape[0]):
+    for r in range(k):
         _block_kernel(
-            sun, buf_rows[r], take, u_rows[r], g_rows[r], faces, cos_fov, noise_sigma, draws[r],
-            unif[r], t_rows[r] - t0, sf, bias, drift, drift_t0, spike_p, spike_mag, lsb, lo, hi,
-            stuck, last, has_last, t_rows[r], latency, out[:, r * m : (r + 1) * m],
+            sun, buf_rows[r], take, u_rows[r], g_rows[r], faces, cos_fov, noise_sigma,
+            draws[i0 + r], unif[i0 + r], t_rows[r] - t0, sf, bias, drift, drift_t0, spike_p,
+            spike_mag, lsb, lo, hi, stuck, last, has_last, t_rows[r], latency,
+            out[:, r * m : (r + 1) * m],
         )  # fmt: skip
 
 
@@ -298,16 +300,17 @@ class ScalarGroup:
             self._held_u[:r], self._held_g[:r] = u[:r], g[:r]
             self._held_buf = np.zeros((n, 1))
 
-    def _draws(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """The next ``k`` rows of the members' draws (slices of the block when they fit)."""
+    def _draws(self, k: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """The next ``k`` rows of the members' draws: ``(normals, uniforms, first row)``, the
+        block itself when they fit in it."""
         i = self._i
         if i + k <= _BLOCK:
             self._i = i + k
-            return self._norm[i : i + k], self._unif[i : i + k]
+            return self._norm, self._unif, i
         norm, unif = np.empty((k, len(self.members))), np.empty((k, len(self.members), 3))
         for r in range(k):
             norm[r], unif[r] = self._row()
-        return norm, unif
+        return norm, unif, 0
 
     def flush(self) -> MeasurementBlock | None:
         """The samples held (:meth:`hold`), in time order and each time's in member order, as
@@ -317,20 +320,20 @@ class ScalarGroup:
             return None
         self._held = 0
         m = len(self.members)
-        norm, unif = self._draws(k)
-        t_rows = self._held_t[:k]
+        norm, unif, i0 = self._draws(k)
+        t_rows = self._held_t
         out = np.empty((3, k * m))
         _rows_kernel(
-            self.kind != "element", self._held_buf[:k], self._take_index, self._held_u[:k],
-            self._held_g[:k], self._faces, self._cos_fov_k, self._noise_sigma, norm, unif,
-            t_rows, self._t0, self._sf, self._bias, self._drift, self._drift_t0, self._spike_p,
+            k, i0, self.kind != "element", self._held_buf, self._take_index, self._held_u,
+            self._held_g, self._faces, self._cos_fov_k, self._noise_sigma, norm, unif, t_rows,
+            self._t0, self._sf, self._bias, self._drift, self._drift_t0, self._spike_p,
             self._spike_mag, self._lsb, self._lo, self._hi, self._stuck, self._last,
             self._has_last, self._latency, out,
         )  # fmt: skip
         t, avail, x = out[0], out[1], out[2:3].T
         x.setflags(write=False)  # the reports are views of it
         if self._any_drop:
-            keep = (unif[:, :, 0] >= self._dropout).reshape(-1)
+            keep = (unif[i0 : i0 + k, :, 0] >= self._dropout).reshape(-1)
             idx = np.flatnonzero(keep).tolist()
             names, covs = self._names * k, self._covs * k
             kept = x[keep]
@@ -343,7 +346,7 @@ class ScalarGroup:
                 avail[keep],
                 np.ones(len(idx), dtype=bool),
             )
-        t_first, t_last = float(t_rows[0]), float(t_rows[-1])
+        t_first, t_last = float(t_rows[0]), float(t_rows[k - 1])
         span = (t_first + self._latency_min, t_last + self._latency_max)  # (monotonic rounding)
         if k == 1:
             return MeasurementBlock(t, self._names, x, self._covs, avail, self._valid, span)
