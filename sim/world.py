@@ -444,27 +444,17 @@ class World:
     # --- the fused second (sim.models.world_step) ---------------------------------------------
 
     def _pack_fused_args(self) -> tuple | None:
-        """The design's side of :func:`sim.models.world_step.world_step_kernel`'s arguments (the
-        state's are read at each call), or None where the World's fidelity is one the kernel
-        leaves to the step-by-step path (the cannonball SRP)."""
-        dist, pw, wh, rs = self.disturbances, self.power, self.wheels, self._rotors
+        """The gravity-gradient part of :func:`sim.models.world_step.world_step_kernel`'s
+        arguments (derived once from the design; every other argument is read from its owner at
+        each call, so that nothing the kernel reads can go stale), or None where the World's
+        fidelity is one the kernel leaves to the step-by-step path (the cannonball SRP)."""
+        dist = self.disturbances
         if not dist.nplate:
             return None
         c = dist.mass_cells
         if c is None:
-            cells = (False, np.zeros((1, 3)), np.zeros(1), np.zeros((1, 3)), np.zeros(3))
-        else:
-            cells = (True, c.positions_b, c.radii2_m2, c.moments_kg_m, c.moment_sum_kg_m)
-        return (
-            (GM_SUN_M3_S2, self.gm_sb, *cells),
-            (pw.fidelity_power != "low",),
-            (pw.arrays_lf._geom, pw._apar, pw._cells, pw._thermal),
-            (pw._cos, pw._status, pw._converter_hf, pw._cpar, pw.load_ratings_w, pw.loads_on),
-            (pw._battery_hf, pw._bpar, pw._soc_tab, pw._ocv_tab, pw._capacity_scale),
-            (pw._voltage_offset, pw.throughput_ah),
-            (wh.limits_nm, wh.friction_nm_s_per_rad, wh.alive, wh.max_speed_rad_s),
-            (rs.J, rs.J_inv, rs.axes, rs.inertia),
-        )
+            return (False, np.zeros((1, 3)), np.zeros(1), np.zeros((1, 3)), np.zeros(3))
+        return (True, c.positions_b, c.radii2_m2, c.moments_kg_m, c.moment_sum_kg_m)
 
     def _fused_due(self) -> bool:
         """Whether this tick starts with a power step that the fused kernel can take (the SEP
@@ -493,29 +483,30 @@ class World:
             or tick % self.k_orbit == 0
             or self._thruster_cache_key is not self.cmd_thruster_forces_n
         )
-        grav, hf, arr, bus, batt, batt2, whl, rot = self._fused_args
+        wh, rs = self.wheels, self._rotors
         elapsed = self.clock.elapsed_s
         age = pw.age_at_start_s + elapsed
         dt_power = self.scenario.steps.power_s
-        # As _update_slow's (the SEP thruster idle: _sep_power_w is 0).
-        extra = (
-            self.wheels.power_w * len(self.wheels.components)
-            + self._sep_power_w
-            + (self.comms.transmitter_power_w if st.transmitting else 0.0)
-        )
-        plates = self.disturbances.plates(float(st.wing_angles_rad[0]))  # (cached)
-        f_srp, t_srp, t_dist, out = np.empty(3), np.empty(3), np.empty(3), self._fused_out
+        extra = self._extra_load_w(self._sep_power_w)  # (the SEP thruster idle: 0 W)
         wing = float(st.wing_angles_rad[0])
+        plates = self.disturbances.plates(wing)  # (cached while the wings stay put)
+        f_srp, t_srp, t_dist, out = np.empty(3), np.empty(3), np.empty(3), self._fused_out
         stage = WS.world_step_kernel(
             0 if between else m, self.clock.dt_s, wing, self.cmd_wing_angle_rad,
-            WING_GIMBAL_RATE_RAD_S * self.clock.dt_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i,
-            st.r_sb_sun_i, st.mass_kg / self.design.wet_mass_kg, *grav,
+            WING_GIMBAL_RATE_RAD_S * self.clock.dt_s,
+            st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i, st.r_sb_sun_i,
+            st.mass_kg / self.design.wet_mass_kg, GM_SUN_M3_S2, self.gm_sb, *self._fused_args,
             plates.normals_b, plates.centers_b, plates.c_cross_n_m, plates.k_light_m2,
-            plates.k_specular_m2, plates.k_diffuse_m2, *hf, age,
-            *arr, st.array_power_w, st.array_voltage_v, st.array_current_a,
-            st.array_temperature_k, *bus, extra, dt_power, *batt, *batt2, st.battery_soc,
-            st.battery_polarization_v, st.battery_current_a, st.battery_voltage_v,
-            st.battery_capacity_wh, self.cmd_wheel_torques_nm, *whl, st.thruster_torque_b, *rot,
+            plates.k_specular_m2, plates.k_diffuse_m2,
+            pw.fidelity_power != "low", age, pw.arrays_lf._geom, pw._apar, pw._cells,
+            pw._thermal, st.array_power_w, st.array_voltage_v, st.array_current_a,
+            st.array_temperature_k, pw._cos, pw._status,
+            pw._converter_hf, pw._cpar, pw.load_ratings_w, pw.loads_on, extra, dt_power,
+            pw._battery_hf, pw._bpar, pw._soc_tab, pw._ocv_tab, pw._capacity_scale,
+            pw._voltage_offset, pw.throughput_ah, st.battery_soc, st.battery_polarization_v,
+            st.battery_current_a, st.battery_voltage_v, st.battery_capacity_wh,
+            self.cmd_wheel_torques_nm, wh.limits_nm, wh.friction_nm_s_per_rad, wh.alive,
+            wh.max_speed_rad_s, st.thruster_torque_b, rs.J, rs.J_inv, rs.axes, rs.inertia,
             st.wheel_torques_nm,
             *((history.q_i_b, history.omega_b, row) if history is not None else _NO_HISTORY),
             st.u_sun_b, f_srp, t_srp, t_dist, out,
@@ -531,7 +522,6 @@ class World:
         st.srp_force_i = self._srp_force_i = f_srp
         st.srp_torque_b = t_srp
         st.disturbance_torque_b = t_dist
-        self._first_power_step = False
         if stage == WS.STAGE_ARRAYS:
             pw._arrays_fallback(st, irradiance, age)
             pw.step(st, dt_power, extra, elapsed)
@@ -543,6 +533,7 @@ class World:
                 pw._raise_step_error(st, int(status), int(k), p_in, p_loads, dt_power, age)
             st.power_shortfall_w = shortfall
             st.bus_voltage_v = bus_v
+        self._first_power_step = False  # (as _tick_events: once the power step is done)
         if between:
             self._events_after_slow()
             self._run_ticks(m, history, row)
@@ -576,12 +567,7 @@ class World:
         self.power.arrays(st, float(st.wing_angles_rad[0]), self.clock.elapsed_s)
         # The bus and batteries integrate over the step that follows (none yet at the start).
         dt = 0.0 if first else self.scenario.steps.power_s
-        extra = (
-            self.wheels.power_w * len(self.wheels.components)
-            + sep_power_w
-            + (self.comms.transmitter_power_w if st.transmitting else 0.0)
-        )
-        self.power.step(st, dt, extra, self.clock.elapsed_s)
+        self.power.step(st, dt, self._extra_load_w(sep_power_w), self.clock.elapsed_s)
         # A SEP thruster cannot thrust on power it does not get: when the bus cannot serve every
         # load, the PPU's share of the shortfall reduces the thrust over the next power step.
         if sep_power_w > 0.0:
@@ -591,6 +577,14 @@ class World:
         if f != self._sep_supply_fraction:
             self._sep_supply_fraction = f
             self._update_sep()
+
+    def _extra_load_w(self, sep_power_w: float) -> float:
+        """The bus's loads besides the switched ones [W]: wheels, SEP, transmitter."""
+        return (
+            self.wheels.power_w * len(self.wheels.components)
+            + sep_power_w
+            + (self.comms.transmitter_power_w if self.state.transmitting else 0.0)
+        )
 
     def _update_sep(self) -> None:
         """SEP thrust (body axes) from the command, faults, propellant and the power it gets;

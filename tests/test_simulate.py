@@ -467,6 +467,37 @@ def test_a_stopped_run_keeps_the_samples_of_its_held_rows(monkeypatch):
     assert held.measurement_counts["gyro"] >= 550
 
 
+@pytest.mark.parametrize("stop_tick", [123, 555])
+def test_a_run_stopped_next_to_a_fault_keeps_every_sample_held(monkeypatch, stop_tick):
+    """An error in the tick just before a fault's (123: the fault at 12.35 s runs alone, after
+    the held samples are taken) or inside a stretch (555): the stopped record counts and logs
+    every sample taken, held or not, as a run sampling at every stretch does."""
+    from awareness.harness.knowledge import PerfectKnowledge
+    from sim.world import World
+
+    after_ticks = World._after_ticks
+
+    def failing(self, m, *rest):
+        if self.clock.tick + m > stop_tick:
+            raise RuntimeError("model exploded")
+        after_ticks(self, m, *rest)
+
+    monkeypatch.setattr(World, "_after_ticks", failing)
+    fault = faults_from_tables(
+        [{"target": "bus_voltage", "kind": "bias", "onset": 12.35, "magnitude": 0.4}]
+    )
+    records = []
+    for reads in (False, True):
+        monkeypatch.setattr(PerfectKnowledge, "reads_measurements", reads)
+        with pytest.raises(RunStopped) as stop:
+            _run(seed=6, faults=fault)
+        records.append(stop.value.record)
+    held, each = records
+    assert held.measurement_counts == each.measurement_counts
+    assert held.measurements == each.measurements
+    assert held.measurement_counts["bus_voltage"] == stop_tick // 10
+
+
 def test_the_measurement_record_copies_what_it_keeps():
     """A kept block row is copied (a view would keep the whole block alive)."""
     from awareness.harness.runner import build

@@ -77,7 +77,7 @@ class Run:
     knowledge_label: str
     recorder: Recorder | None = None
     measurements: MeasurementRecorder | None = None
-    counts: dict = field(default_factory=dict)  # samples by sensor (with _block_counts)
+    _counts_single: dict = field(default_factory=dict)  # samples by sensor (but groups')
     _block_counts: dict = field(default_factory=dict)  # group blocks by their sensors' tuple
     pending: list = field(default_factory=list)  # sampled, not yet available onboard (latency)
     _last_kept: dict = field(default_factory=dict)
@@ -146,13 +146,13 @@ class Run:
         k_rec, k_ctl = self._k_rec, self._k_ctl
         keep_dt = self.scenario.steps.record_s - 0.5 * world.clock.dt_s
         clock = world.clock
+        take = self._take  # (samples are taken at once: a stop keeps what was sampled)
         while clock.tick < tick:
             now = clock.tick
             n = min(self._stride - now % self._stride, tick - now)
             if suite is None:
                 world.advance(n)
                 now += n
-                samples = ()
             else:
                 # A fault acts at the end of its tick, before that tick's samples: the ticks
                 # sampled from the history must come before it, so a stretch stops short of
@@ -161,30 +161,30 @@ class Run:
                 if j is not None:
                     n = min(n, max(1, j - 1))
                 if n == 1:
-                    samples = self._sample_held()
+                    take(self._sample_held(), keep_dt)
                     world.advance(1)
-                    samples += suite.sample_items(world.state, world.t_s)
+                    take(suite.sample_items(world.state, world.t_s), keep_dt)
                 else:
-                    samples = self._sample_held() if self._rows + n > self._cap else []
+                    if self._rows + n > self._cap:
+                        take(self._sample_held(), keep_dt)
                     self._hold(n)
                     # Held rows are sampled when someone would see them: the flight software
-                    # (if it reads measurements), the record, the end of this call; the
-                    # sensors that read more than the attitude at the stretch's end (their
-                    # groups' samples held too where the fast sensors' rows are).
+                    # (if it reads measurements; else at its last step), the record, the end
+                    # of this call; the sensors that read more than the attitude at the
+                    # stretch's end (the groups' samples held too where the fast sensors'
+                    # rows are).
                     end = now + n
-                    control = onboard is not None and end % k_ctl == 0
                     if self._defer:
-                        samples += suite.hold_due(world.state, world.t_s, self._slow)
-                    if (
-                        (control and (not self._defer or tick - end < k_ctl))  # (the last)
-                        or end % k_rec == 0
-                        or end >= tick
-                    ):
-                        samples += self._sample_held()
+                        take(suite.hold_due(world.state, world.t_s, self._slow), keep_dt)
+                    if onboard is not None and end % k_ctl == 0:
+                        seen = not self._defer or tick - end < k_ctl
+                    else:
+                        seen = False
+                    if seen or end % k_rec == 0 or end >= tick:
+                        take(self._sample_held(), keep_dt)
                     if not self._defer:
-                        samples += suite.sample_due(world.state, world.t_s, self._slow)
+                        take(suite.sample_due(world.state, world.t_s, self._slow), keep_dt)
                 now += n
-            self._take(samples, keep_dt)
             if onboard is not None and now % k_ctl == 0:
                 t = world.t_s
                 ready, self.pending = _available(self.pending, t)
@@ -230,16 +230,14 @@ class Run:
     def _take(self, samples, keep_dt: float) -> None:
         """Count the samples, keep those the measurement record keeps, and queue them for the
         flight software."""
-        counts, meas, last_kept = self.counts, self.measurements, self._last_kept
+        counts, meas, last_kept = self._counts_single, self.measurements, self._last_kept
         blocks = self._block_counts
         for x in samples:
             if type(x) is MeasurementBlock:
                 ids = x.sensor_ids
-                if not ids:
-                    pass
-                elif ids[0] == ids[-1] and ids.count(ids[0]) == len(ids):  # one sensor's rows
+                if ids and ids[0] == ids[-1] and ids.count(ids[0]) == len(ids):  # one sensor's
                     counts[ids[0]] = counts.get(ids[0], 0) + len(ids)
-                else:  # a group's: counted by its sensors' tuple, added up in _counts
+                elif ids:  # a group's: counted by its sensors' tuple (see counts)
                     if type(ids) is not tuple:
                         ids = tuple(ids)
                     blocks[ids] = blocks.get(ids, 0) + 1
@@ -254,9 +252,10 @@ class Run:
         if self.onboard is not None and samples:
             self.pending += samples
 
-    def _counts(self) -> dict[str, int]:
-        """Samples taken by sensor, in name order."""
-        counts = dict(self.counts)
+    @property
+    def counts(self) -> dict[str, int]:
+        """Samples taken so far by sensor, in name order."""
+        counts = dict(self._counts_single)
         for ids, n in self._block_counts.items():
             for sid in ids:
                 counts[sid] = counts.get(sid, 0) + n
@@ -323,7 +322,7 @@ class Run:
             fault_log=tuple(self.injector.log) if self.injector is not None else (),
             modes=tuple(onboard.mode_records()) if onboard is not None else (),
             measurements=meas.log() if meas is not None else None,
-            measurement_counts=self._counts(),
+            measurement_counts=self.counts,
             innovations=onboard.innovation_log() if onboard is not None else None,
             onboard_summary=onboard.summary() if onboard is not None else {},
             complete=stop is None,

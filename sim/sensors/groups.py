@@ -318,6 +318,10 @@ class ScalarGroup:
         k = self._held
         if k == 0:
             return None
+        if CHANGES[0] != self._changes_seen and (
+            tuple(i.version for i in self._inputs) != self._versions
+        ):
+            raise RuntimeError(f"{self.name}: a fault input changed while samples were held")
         self._held = 0
         m = len(self.members)
         norm, unif, i0 = self._draws(k)

@@ -245,16 +245,7 @@ class SensorSuite:
         if self._last_due_tick is not None and n <= self._last_due_tick:
             raise ValueError(f"t_s={t_s!r} is not after the last sampled tick")
         self._last_due_tick = n
-        out: list[Measurement] = []
-        for k, sensor in sensors:
-            if n % k == 0:
-                if isinstance(sensor, ScalarGroup):
-                    sensor.hold(state, t_s)
-                else:
-                    m = sensor.sample(state, t_s)
-                    if m is not None:
-                        out.append(m)
-        return out
+        return self._due(state, t_s, n, sensors, hold=True)  # type: ignore[return-value]
 
     def flush_groups(self) -> list[MeasurementBlock]:
         """The groups' held samples (:meth:`hold_due`), a MeasurementBlock per group."""
@@ -265,12 +256,18 @@ class SensorSuite:
         return any(g._held for g in self._groups)
 
     @staticmethod
-    def _due(state: Any, t_s: float, n: int, sensors) -> list[Measurement | MeasurementBlock]:
+    def _due(
+        state: Any, t_s: float, n: int, sensors, hold: bool = False
+    ) -> list[Measurement | MeasurementBlock]:
+        """The samples of ``sensors`` due at tick ``n`` (``hold``: the groups' held)."""
         out: list[Measurement | MeasurementBlock] = []
         for k, sensor in sensors:
             if n % k == 0:
                 if isinstance(sensor, ScalarGroup):
-                    out.append(sensor.sample_block(state, t_s))
+                    if hold:
+                        sensor.hold(state, t_s)
+                    else:
+                        out.append(sensor.sample_block(state, t_s))
                 else:
                     m = sensor.sample(state, t_s)
                     if m is not None:
