@@ -2,4 +2,4 @@
 
 from sim import jit as _jit
 
-_jit.configure()  # before any kernel is defined: numba reads its cache directory then
+_jit.configure()  # before any kernel is defined: numba picks its cache locator then

@@ -3,6 +3,7 @@ kernel, so that a kernel calling another module's kernels never runs stale machi
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
@@ -28,11 +29,23 @@ def test_every_module_defining_a_kernel_is_hashed():
     assert not missing, f"modules with kernels outside sim.jit.HASHED: {missing}"
 
 
-def test_numba_caches_in_the_hashed_directory():
+def test_the_project_s_kernels_cache_in_the_hashed_directory_and_no_one_else_s():
+    import numba
+
+    from sim.models import power
+    from sim.models.world_step import world_step_kernel
+
     d = jit.cache_dir()
-    assert d is not None
-    assert config.CACHE_DIR == str(d)
-    assert d.name == jit.PREFIX + jit.source_hash()
+    assert d is not None and d.name.startswith(jit.PREFIX) and len(d.name) == len(jit.PREFIX) + 16
+    for kernel in (world_step_kernel, power.bus_step_kernel):
+        assert Path(kernel._cache._cache_path).is_relative_to(d)
+
+    @numba.njit(cache=True)
+    def someone_elses(x):  # a kernel outside the project: numba's own place for it
+        return x + 1.0
+
+    assert not Path(someone_elses._cache._cache_path).is_relative_to(d)
+    assert config.CACHE_DIR == os.environ.get("NUMBA_CACHE_DIR", "")  # (untouched)
 
 
 def test_a_change_to_any_hashed_module_changes_the_directory(tmp_path, monkeypatch):
