@@ -31,7 +31,7 @@ seconds (this process's and its workers') reported beside. The target "first-run
 
     pip install -e '.[peer]'          # Basilisk (bsk 2.12.x); optional, ours runs without it
     python benchmarks/vs_basilisk.py [--duration 1d | --hours 24] [--repeat 1] [--strict]
-                                     [--json-out results.jsonl]
+                                     [--cold-repeat 1] [--json-out results.jsonl]
 
 Without ``bsk`` it prints how to install it and still runs and prints ours (exit 0).
 ``--strict`` exits 1 when a target is missed (or Basilisk is absent).
@@ -359,6 +359,15 @@ def measure_cold(warmup_s: float, parallel: bool = False) -> dict:
     return out
 
 
+def _median_probe(probes: list[dict]) -> dict:
+    """The probe of median compile time (the first error if every one failed), with the
+    compile times of all of them."""
+    ok = sorted((p for p in probes if "error" not in p), key=lambda p: p["compile_s"])
+    if not ok:
+        return probes[0]
+    return {**ok[(len(ok) - 1) // 2], "compile_s_all": [p["compile_s"] for p in probes if p in ok]}
+
+
 def subnormals_kept() -> bool:
     """True unless something in this process set flush-to-zero / denormals-are-zero."""
     x = np.array([2.2250738585072014e-308])  # smallest normal double
@@ -383,7 +392,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", default="120s", help="simulated time of each warm-up run (120s)")
     p.add_argument("--repeat", type=int, default=1, help="timed runs of each of ours (median)")
     p.add_argument("--bsk-repeat", type=int, default=3, help="timed Basilisk runs (median)")
-    p.add_argument("--no-cold", action="store_true", help="skip the cold-cache first-run probe")
+    p.add_argument("--no-cold", action="store_true", help="skip the cold-cache first-run probes")
+    p.add_argument(
+        "--cold-repeat",
+        type=int,
+        default=1,
+        help="cold-cache probes of each kind, alternated (the median is reported; default 1)",
+    )
     p.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     p.add_argument("--json-out", help="also append the JSON line to this file")
     p.add_argument("--cold-probe", action="store_true", help=argparse.SUPPRESS)
@@ -408,10 +423,17 @@ def main(argv: list[str] | None = None) -> int:
 
     cold = cold_par = None
     if not args.no_cold:
-        print("first run from a cold numba cache (fresh subprocess), serial ...", flush=True)
-        cold = measure_cold(warmup_s)
-        print("first run from a cold numba cache, with the parallel warm-up ...", flush=True)
-        cold_par = measure_cold(warmup_s, parallel=True)
+        probes: dict[bool, list[dict]] = {False: [], True: []}
+        for i in range(max(args.cold_repeat, 1)):  # alternated, so that a change of load shows
+            for parallel in (False, True):
+                kind = "with the parallel warm-up" if parallel else "serial"
+                print(
+                    f"first run from a cold numba cache (fresh subprocess), {kind} "
+                    f"({i + 1}/{max(args.cold_repeat, 1)}) ...",
+                    flush=True,
+                )
+                probes[parallel].append(measure_cold(warmup_s, parallel=parallel))
+        cold, cold_par = _median_probe(probes[False]), _median_probe(probes[True])
     compile_s = cold_par.get("compile_s") if cold_par else None
     compile_ok = compile_s is not None and compile_s < COMPILE_TARGET_S
 
@@ -519,6 +541,14 @@ def main(argv: list[str] | None = None) -> int:
             f"({w['compiled']} kernel signatures in {w['jobs']} processes, "
             f"{cold_par['warm_up_cpu_s']:.1f} CPU s), then warm-ups "
             f"{cold_par['warmups_first_s']:.2f} s: compile ~{cold_par['compile_s']:.2f} s"
+        )
+    if cold_par is not None and len(cold_par.get("compile_s_all", ())) > 1:
+        print(
+            "  (median of the probes: serial "
+            + ", ".join(f"{x:.1f}" for x in cold.get("compile_s_all", ()))
+            + " s; parallel "
+            + ", ".join(f"{x:.1f}" for x in cold_par["compile_s_all"])
+            + " s)"
         )
     if cold_par is not None and compile_s is not None:
         serial = f"{cold['compile_s']:.2f} s" if cold and "compile_s" in cold else "n/a"
