@@ -403,6 +403,23 @@ def test_held_group_samples_give_the_samples_of_every_second(monkeypatch):
     assert held.measurement_counts["bus_voltage"] == each.measurement_counts["bus_voltage"] > 50
 
 
+def test_counts_of_many_dropout_layouts_are_exact(monkeypatch):
+    """Dropouts on a group member over 90 held flushes: more layouts of the held blocks than
+    the runner counts by layout (64), the rest counted sample by sample, to the same counts as
+    sampling every second."""
+    from awareness.harness.knowledge import PerfectKnowledge
+
+    s = undispersed(default_scenario())
+    fault = faults_from_tables(
+        [{"target": "sun_sensor_px", "kind": "dropout", "onset": 0.0, "magnitude": 0.5}]
+    )
+    held = simulate(s, fault, seed=8, duration_s=900.0, knowledge="perfect")
+    monkeypatch.setattr(PerfectKnowledge, "reads_measurements", True)
+    each = simulate(s, fault, seed=8, duration_s=900.0, knowledge="perfect")
+    assert held.measurement_counts == each.measurement_counts
+    assert 300 < held.measurement_counts["sun_sensor_px"] < 600  # about half of 900
+
+
 def test_star_tracker_rows_with_their_own_sun_directions_equal_single_samples():
     """The exclusion cone row by row: rows whose Sun direction lies inside it are invalid, as
     each sample on its own with that row's Sun direction (sim.sensors.base.TickView)."""

@@ -237,10 +237,18 @@ class Run:
                 ids = x.sensor_ids
                 if ids and ids[0] == ids[-1] and ids.count(ids[0]) == len(ids):  # one sensor's
                     counts[ids[0]] = counts.get(ids[0], 0) + len(ids)
-                elif ids:  # a group's: counted by its sensors' tuple (see counts)
+                elif ids:  # a group's: counted by its sensors' tuple (see counts), for the
+                    # few layouts there are; dropouts make many more: those counted at once
                     if type(ids) is not tuple:
                         ids = tuple(ids)
-                    blocks[ids] = blocks.get(ids, 0) + 1
+                    n = blocks.get(ids)
+                    if n is not None:
+                        blocks[ids] = n + 1
+                    elif len(blocks) < 64:
+                        blocks[ids] = 1
+                    else:
+                        for sid in ids:
+                            counts[sid] = counts.get(sid, 0) + 1
                 if meas is not None:
                     self._keep(x, meas, keep_dt)
             else:
