@@ -60,6 +60,7 @@ class Recorder:
             self._slices.append(slice(k, k + c.width))
             k += c.width
         self.data = np.full((int(n_rows), k), np.nan)
+        self._plan = [(c.get, c.source, c.width) for c in self.columns]
         self.n = 0
 
     @property
@@ -72,8 +73,28 @@ class Recorder:
             extra = np.full((max(1, len(self.data) // 2), self.data.shape[1]), np.nan)
             self.data = np.vstack([self.data, extra])
         row = self.data[self.n]
-        for c, sl in zip(self.columns, self._slices, strict=True):
-            row[sl] = c.get(sources[c.source])
+        # The values side by side in a list, then into the row at once (a numpy slice
+        # assignment per column costs more than the getters): the same conversions as
+        # assigning each (None is NaN, a flag 0 or 1); on a width mismatch, column by column,
+        # which raises numpy's error.
+        vals: list = []
+        fits = True
+        for get, src, width in self._plan:
+            v = get(sources[src])
+            if type(v) is np.ndarray:
+                fits = fits and v.size == width
+                vals.extend(v.ravel().tolist())
+            elif width == 1:
+                vals.append(v)
+            else:
+                v = list(v)
+                fits = fits and len(v) == width
+                vals.extend(v)
+        if fits:
+            row[:] = vals
+        else:
+            for c, sl in zip(self.columns, self._slices, strict=True):
+                row[sl] = c.get(sources[c.source])
         self.n += 1
 
     def table(self) -> dict[str, np.ndarray]:
