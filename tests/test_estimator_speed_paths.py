@@ -15,40 +15,15 @@ import math
 import numpy as np
 import pytest
 
+# The same uplink and scenario as the knowledge source's own tests.
+from test_estimated_knowledge import DESIGN, Q0, SC, T0, _initial
+
 from awareness.onboard.estimation.attitude import AttitudeMEKF, AttitudeUKF
 from awareness.onboard.estimation.core import _writable
 from awareness.onboard.estimation.knowledge import estimated_knowledge
-from awareness.onboard.knowledge import InitialKnowledge
 from sim.models import quaternion as Q
 from sim.models.interfaces import Measurement, MeasurementBlock, Reports
-from sim.scenario import default_scenario, design_of, with_overrides
-from sim.world import jd_to_s
-
-SC = default_scenario()
-DESIGN = design_of(SC)
-T0 = jd_to_s(SC.run.epoch_jd_tdb)
-Q0 = Q.from_rotvec(np.array([0.1, -0.2, 0.3]))
-
-
-def _initial() -> InitialKnowledge:
-    r_sb, v_sb = DESIGN.ephemeris.small_body_state_i(T0)
-    u = np.array([1.0, 0.2, 0.1]) / np.linalg.norm([1.0, 0.2, 0.1])
-    e = SC.estimation
-    return InitialKnowledge(
-        t_s=T0,
-        q_i_b=Q0,
-        r_sc_sun_i=r_sb + 300e3 * u,
-        v_sc_sun_i=v_sb - 0.5 * u,
-        soc=np.array([0.9, 0.88]),
-        wheel_speeds_rad_s=np.array([10.0, -10.0, 20.0, -20.0]),
-        data_stored_bytes=2e8,
-        mass_kg=DESIGN.wet_mass_kg,
-        sep_propellant_kg=DESIGN.sep.propellant_kg,
-        attitude_sigma_rad=math.radians(e.initial_attitude_sigma_deg),
-        position_sigma_m=e.initial_position_sigma_m,
-        velocity_sigma_m_s=e.initial_velocity_sigma_m_s,
-        soc_sigma=e.initial_soc_sigma,
-    )
+from sim.scenario import with_overrides
 
 
 def _block(times, ids, values, covs, valid) -> MeasurementBlock:
