@@ -216,6 +216,8 @@ def test_ctrl_c_during_the_warm_up_exits_130_and_leaves_no_worker(tmp_path, comm
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) while `awareness warmup`,
     or the warm-up of `awareness run`, compiles into an empty cache: exit 130, no worker left
     running, and (for the run) nothing written."""
+    if command == "run" and warmup._cpus() < 2:
+        pytest.skip("one CPU: 'awareness run' warms up in this process alone, with no worker")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     out = tmp_path / "run"
     args = ["warmup", "--jobs", "2"]
