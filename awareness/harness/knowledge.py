@@ -44,7 +44,7 @@ class PerfectKnowledge:
         packs = st.battery_soc.tolist()
         for x in packs:  # (not sum(): from Python 3.12 it compensates, numpy's mean does not)
             soc += x
-        return Knowledge(
+        return Knowledge.trusted(
             st.t_s,
             PERFECT,
             st.q_i_b.copy(),

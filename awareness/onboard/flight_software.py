@@ -406,7 +406,7 @@ class FlightSoftware:
             self._transmitter(k, math.acos(min(1.0, cos_beam)) < self.half_beam_rad, cmds)
         else:
             self._transmitter(k, False, cmds)
-        cmds.append(Command(t, "wings", wing))
+        cmds.append(Command.trusted(t, "wings", wing))
         u = out[:3].copy()
         if active:  # thrusters dump momentum; the wheels take the rest of u (allocate_actuators)
             ta = self.thrusters.allocate(out[3:6].copy())
@@ -423,8 +423,8 @@ class FlightSoftware:
             "tracking_error_deg": math.degrees(terr),
             "u_b": u,
         }
-        cmds.append(Command(t, "wheels", tau))
-        cmds.append(Command(t, "thrusters", forces))
+        cmds.append(Command.trusted(t, "wheels", tau))
+        cmds.append(Command.trusted(t, "thrusters", forces))
 
     def _attitude_control(self, k: Knowledge) -> list[Command]:
         t = k.t_s

@@ -59,6 +59,48 @@ class Knowledge:
         return self.v_sc_sun_i - self.v_sb_sun_i
 
 
+def _trusted_constructor():
+    """:meth:`Knowledge.trusted`: the slots' own setters held in the closure (a frozen
+    dataclass's generated ``__init__`` costs some 2 us more, through ``object.__setattr__``
+    per field; the perfect source makes a Knowledge at every control step)."""
+    (s_t, s_src, s_q, s_w, s_ws, s_r, s_v, s_rsb, s_vsb, s_re, s_soc, s_m, s_d, s_p, s_b,
+     s_pa, s_po, s_ss, s_h, s_inn) = (
+        Knowledge.__dict__[name].__set__ for name in Knowledge.__dataclass_fields__
+    )  # fmt: skip
+    new = object.__new__
+
+    def trusted(
+        t_s: float,
+        source: str,
+        q_i_b: np.ndarray,
+        omega_b: np.ndarray,
+        wheel_speeds_rad_s: np.ndarray,
+        r_sc_sun_i: np.ndarray,
+        v_sc_sun_i: np.ndarray,
+        r_sb_sun_i: np.ndarray,
+        v_sb_sun_i: np.ndarray,
+        r_earth_sun_i: np.ndarray,
+        soc: float,
+        mass_kg: float,
+        data_stored_bytes: float,
+        sep_propellant_kg: float,
+    ) -> Knowledge:
+        """``Knowledge(t_s, source, ..., sep_propellant_kg)``, the other fields at their
+        defaults (what only an estimator has: None; no health, no innovations)."""
+        k = new(Knowledge)
+        s_t(k, t_s), s_src(k, source), s_q(k, q_i_b), s_w(k, omega_b)
+        s_ws(k, wheel_speeds_rad_s), s_r(k, r_sc_sun_i), s_v(k, v_sc_sun_i)
+        s_rsb(k, r_sb_sun_i), s_vsb(k, v_sb_sun_i), s_re(k, r_earth_sun_i), s_soc(k, soc)
+        s_m(k, mass_kg), s_d(k, data_stored_bytes), s_p(k, sep_propellant_kg)
+        s_b(k, None), s_pa(k, None), s_po(k, None), s_ss(k, None), s_h(k, {}), s_inn(k, ())
+        return k
+
+    return trusted
+
+
+Knowledge.trusted = staticmethod(_trusted_constructor())  # type: ignore[attr-defined]
+
+
 @dataclass(frozen=True)
 class InitialKnowledge:
     """What the ground uplinks before the run: the initial estimate and its 1-sigma uncertainty

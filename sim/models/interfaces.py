@@ -197,3 +197,20 @@ class Command:
     target: str
     value: Any
     meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def trusted(cls, t_s: float, target: str, value: Any) -> Command:
+        """``Command(t_s, target, value)`` through the slots' own setters (the flight
+        software sends three every control step; the generated ``__init__`` costs twice as
+        much)."""
+        c = object.__new__(cls)
+        _SET_CT(c, t_s)
+        _SET_CTARGET(c, target)
+        _SET_CVALUE(c, value)
+        _SET_CMETA(c, {})
+        return c
+
+
+_SET_CT, _SET_CTARGET, _SET_CVALUE, _SET_CMETA = (
+    Command.__dict__[n].__set__ for n in ("t_s", "target", "value", "meta")
+)
