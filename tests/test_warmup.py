@@ -23,8 +23,8 @@ from awareness.warmup import WarmupWarning, load_manifest, warm_up
 
 ROOT = Path(__file__).resolve().parents[1]
 REGENERATE = "run `python -m awareness.warmup --write-manifest`"
-#: Cheap entries of three modules (none with a kernel compiled on import).
-CHEAP = ("sim.models.gravity:_two_sum", "sim.models.srp:_two_sum", "sim.models.srp:plate_arms")
+#: Cheap entries of two modules (none with a kernel compiled on import).
+CHEAP = ("sim.models.summation:two_sum", "sim.models.srp:plate_arms")
 
 
 def _python(code: str, env: dict | None = None, timeout: float = 300.0):
@@ -58,7 +58,7 @@ def warm_cache():
 
 def _cheap_entries() -> list[dict]:
     entries = [e for e in load_manifest()["entries"] if e["id"].startswith(CHEAP)]
-    assert {e["module"] for e in entries} >= {"sim.models.gravity", "sim.models.srp"}, (
+    assert {e["module"] for e in entries} >= {"sim.models.summation", "sim.models.srp"}, (
         f"cheap test entries are gone from the manifest; {REGENERATE} or update CHEAP"
     )
     return entries
@@ -157,9 +157,9 @@ def test_a_signature_that_no_longer_compiles_warns(tmp_path):
     """A stale signature (the kernel's arguments changed): compile fails, a warning, no raise;
     in an empty cache, so that it is really compiled."""
     e = _cheap_entries()[0]
-    sig = warmup._encode_sig((types.unicode_type,))  # _two_sum(str): typing fails
+    sig = warmup._encode_sig((types.unicode_type,))  # a kernel of one str: typing fails
     assert pickle.loads(base64.b64decode(sig)) == (types.unicode_type,)
-    entry = {**e, "id": "sim.models.gravity:_two_sum(unicode_type,)", "signature_b64": sig}
+    entry = {**e, "id": f"{e['module']}:{e['qualname']}(unicode_type,)", "signature_b64": sig}
     path = tmp_path / "m.json"
     path.write_text(json.dumps({**load_manifest(), "entries": [entry]}))
     out, err = _python(
@@ -171,7 +171,7 @@ def test_a_signature_that_no_longer_compiles_warns(tmp_path):
         env={"NUMBA_CACHE_DIR": str(tmp_path / "cache")},
     )
     assert out["cold"] and out["compiled"] == 0
-    assert "1 kernel(s) not compiled ahead (sim.models.gravity:_two_sum(unicode_type,)" in err
+    assert f"1 kernel(s) not compiled ahead ({entry['id']}" in err
 
 
 def test_cold_warm_up_fills_an_empty_cache_from_two_processes(tmp_path):
@@ -262,7 +262,7 @@ def test_a_worker_that_dies_is_a_warning(tmp_path):
     recorded seconds are set so that this process takes the cheap kernels and the worker the
     flight software's, which it compiles for seconds.)"""
     m = load_manifest()
-    cheap = [{**e, "compile_s": 10.0} for e in _cheap_entries()]
+    cheap = [{**e, "compile_s": 10.0} for e in _cheap_entries() if e["module"] == "sim.models.srp"]
     fsw = [
         {**e, "compile_s": 0.1} for e in m["entries"] if e["module"] == "awareness.onboard.kernels"
     ]

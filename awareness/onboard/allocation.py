@@ -36,8 +36,7 @@ from scipy.optimize import nnls
 
 # The compiled kernels (allocation runs at every control step: as numpy on 3- and 4-vectors it
 # cost some 40 us a step) live in awareness.onboard.kernels, beside the flight software's
-# control-step kernel that calls them (numba's cache keys a kernel on its own source file: see
-# that module). They are unchecked: the public methods here validate once, and pass writable
+# control-step kernel that calls them (see that module). They are unchecked: the public methods here validate once, and pass writable
 # float64 arrays (one signature per kernel; a deep copy or a pickle of a read-only array is
 # writable, so the private copies are writable). Re-exported here.
 from awareness.onboard.kernels import (

@@ -502,7 +502,7 @@ def _tcm_record(plan: TcmPlan, t_s: float, flown: bool) -> dict:
 # --- the compiled control step ------------------------------------------------------------
 # control_step_kernel (awareness.onboard.kernels) does the per-step arithmetic of steps 3 to 5
 # in one compiled call, on the arrays made here once from the design. It calls the models' own
-# kernels and their scalar forms (all in that module, for numba's cache: see its docstring);
+# kernels and their scalar forms (all in that module: see its docstring);
 # tests/test_fsw_kernels.py pins it to the unfused path (FlightSoftware(compiled=False), through
 # the models' public functions).
 

@@ -34,8 +34,7 @@ import numpy as np
 # The compiled kernels (the slew reference, at every control step while a slew lasts, and the
 # TRIAD attitude, at every executive step; unchecked: the public functions here validate) and
 # the slew state's layout live in awareness.onboard.kernels, beside the flight software's
-# control-step kernel that calls them (numba's cache keys a kernel on its own source file: see
-# that module). Re-exported here, where they were.
+# control-step kernel that calls them (see that module). Re-exported here, where they were.
 from awareness.onboard.kernels import (
     SLEW_ACCEL,
     SLEW_ANGLE,

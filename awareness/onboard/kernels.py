@@ -1,11 +1,11 @@
 """The flight software's compiled kernels, all in this one module.
 
-Why together: numba's on-disk cache (``cache=True``) keys a compiled kernel on its own source
-file only (its path, modification time and size). A kernel that calls a kernel of *another*
-module, or reads another module's global, is not recompiled when that other module changes: it
-would go on running the stale code from its cache. So every kernel that calls another, and
-every kernel and layout constant it reaches, lives here, where changing any of them invalidates
-the cache of all of them. Each model's arithmetic is written once: a scalar form (floats and
+Why together: the fused :func:`control_step_kernel` calls them all, and they share the slew
+state's layout. (They were first put together because numba's on-disk cache keys a kernel on
+its own source file only, so that a kernel calling another module's kernel ran stale code after
+an edit; sim.jit now caches every kernel under a hash of all the kernel modules, so calls
+across modules are safe, and the reason left is that they belong together.) Each model's
+arithmetic is written once: a scalar form (floats and
 tuples of floats in, a tuple out) that the array-writing kernel of the model wraps and that the
 fused :func:`control_step_kernel` calls, or (the allocation kernels, whose wheel count varies)
 an array kernel that control_step_kernel calls as it is.

@@ -46,8 +46,8 @@ from awareness.onboard.guidance import align_attitude
 
 # The wing angle is compiled (the wings are commanded at every control step: as numpy on
 # 3-vectors it cost about 15 us a call): awareness.onboard.kernels holds it, beside the flight
-# software's control-step kernel that calls the same arithmetic (numba's cache keys a kernel on
-# its own source file: see that module). Unchecked: best_wing_angle_rad validates. Re-exported.
+# software's control-step kernel that calls the same arithmetic (see that module). Unchecked:
+# best_wing_angle_rad validates. Re-exported.
 from awareness.onboard.kernels import best_wing_angle_kernel
 from sim.models import quaternion as Q
 from sim.models.frames import unit

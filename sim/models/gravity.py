@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from sim.models.frames import as_rotation, position_rotation_pairs
+from sim.models.summation import two_sum
 
 __all__ = [
     "MassCells",
@@ -595,18 +596,6 @@ def gravity_gradient_torque_analytic(
 
 
 @numba.njit(cache=True)
-def _two_sum(a, b):
-    """``(s, err)`` with ``s = fl(a + b)`` and ``s + err = a + b`` exactly (Knuth's TwoSum).
-
-    Kept in this file (not shared with sim.models.srp): numba's disk cache of a kernel is
-    invalidated by a change of the file that defines it, not of the files it calls into.
-    """
-    s = a + b
-    bb = s - a
-    return s, (a - (s - bb)) + (b - bb)
-
-
-@numba.njit(cache=True)
 def gg_torque_kernel(r, R, gm, positions, radii2, moments, moment_sum, mass_scale, out):
     """Gravity-gradient torque over point masses (the algorithm of
     :func:`gravity_gradient_torque_cells`) into ``out`` (3,) [N m], body axes.
@@ -643,11 +632,11 @@ def gg_torque_kernel(r, R, gm, positions, radii2, moments, moment_sum, mass_scal
         if not e > -1.0:
             return 3
         dw = math.expm1(-1.5 * math.log1p(e))  # w_k |p|^3 - 1, accurate when |e_k| << 1
-        s0, t = _two_sum(s0, dw * moments[k, 0])
+        s0, t = two_sum(s0, dw * moments[k, 0])
         e0 += t
-        s1, t = _two_sum(s1, dw * moments[k, 1])
+        s1, t = two_sum(s1, dw * moments[k, 1])
         e1 += t
-        s2, t = _two_sum(s2, dw * moments[k, 2])
+        s2, t = two_sum(s2, dw * moments[k, 2])
         e2 += t
     s0 += e0
     s1 += e1

@@ -169,8 +169,7 @@ def taylor_kernel(tau, r0, v0, a0, r_out, v_out):
 
 # --- compiled kernels: the conic ephemerides and the truth's orbit step -------------------------
 #
-# In this one file on purpose: numba's disk cache notices edits only to the file that defines a
-# cached function, so kernels that call each other live together.
+# Together in this file: they call one another (the truth's step calls the conic ephemerides).
 
 _KEPLER_MAX_ITER = 60  # Newton from Vallado's starting values converges in a few
 

@@ -38,6 +38,7 @@ import numpy as np
 
 from sim.models.environment import srp_pressure_n_m2
 from sim.models.frames import as_rotation, position_rotation_pairs
+from sim.models.summation import two_sum
 
 __all__ = [
     "GAAS_CELL_OPTICS",
@@ -657,18 +658,6 @@ def turn_wings(plates: Plates, wing_normals_b: Sequence[Sequence[float]] | np.nd
 
 
 @numba.njit(cache=True)
-def _two_sum(a, b):
-    """``(s, err)`` with ``s = fl(a + b)`` and ``s + err = a + b`` exactly (Knuth's TwoSum).
-
-    Kept in this file (not shared with sim.models.gravity): numba's disk cache of a kernel is
-    invalidated by a change of the file that defines it, not of the files it calls into.
-    """
-    s = a + b
-    bb = s - a
-    return s, (a - (s - bb)) + (b - bb)
-
-
-@numba.njit(cache=True)
 def nplate_kernel(
     r, pressure, R, normals, centers, arms, k_light, k_specular, k_diffuse, force_i, torque_b
 ):
@@ -707,7 +696,7 @@ def nplate_kernel(
             cos = 0.0
         w = k_light[k] * cos  # along the light [m^2]
         u = cos * (k_specular[k] * cos + k_diffuse[k])  # along -n [m^2]
-        wsum, err = _two_sum(wsum, w)
+        wsum, err = two_sum(wsum, w)
         wcomp += err
         f0 += u * n0
         f1 += u * n1
