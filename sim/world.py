@@ -143,7 +143,7 @@ class World:
         self._sep_key: tuple | None = None
         self.state = self._initial_state()
         self.orbit = OrbitPropagator(self.ephemeris, self.gm_sb, self.soi_m, self.t0_s)
-        self._fused_args = self._pack_fused_args()
+        self._fused_cells = self._fused_cells_of_design()
         self._fused_out = np.zeros(WS.OUT_SIZE)
         self._srp_force_i = np.zeros(3)
         self._update_slow(first=True)  # the start's power state, for the first record row
@@ -298,7 +298,7 @@ class World:
             )  # (the compiled loop writes them unchecked)
         while left > 0:
             m = min(left, self._ticks_to_next_event())
-            if self._fused_args is not None and self._fused_due():
+            if self._fused_cells is not None and self._fused_due():
                 self._step_fused(m, history, row)
             else:
                 self._tick_events()
@@ -443,7 +443,7 @@ class World:
 
     # --- the fused second (sim.models.world_step) ---------------------------------------------
 
-    def _pack_fused_args(self) -> tuple | None:
+    def _fused_cells_of_design(self) -> tuple | None:
         """The gravity-gradient part of :func:`sim.models.world_step.world_step_kernel`'s
         arguments (derived once from the design; every other argument is read from its owner at
         each call, so that nothing the kernel reads can go stale), or None where the World's
@@ -495,7 +495,7 @@ class World:
             0 if between else m, self.clock.dt_s, wing, self.cmd_wing_angle_rad,
             WING_GIMBAL_RATE_RAD_S * self.clock.dt_s,
             st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i, st.r_sb_sun_i,
-            st.mass_kg / self.design.wet_mass_kg, GM_SUN_M3_S2, self.gm_sb, *self._fused_args,
+            st.mass_kg / self.design.wet_mass_kg, GM_SUN_M3_S2, self.gm_sb, *self._fused_cells,
             plates.normals_b, plates.centers_b, plates.c_cross_n_m, plates.k_light_m2,
             plates.k_specular_m2, plates.k_diffuse_m2,
             pw.fidelity_power != "low", age, pw.arrays_lf._geom, pw._apar, pw._cells,

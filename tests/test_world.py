@@ -289,7 +289,7 @@ def _state_arrays(w: World) -> dict:
 
 def _twins(**sections) -> tuple[World, World]:
     fused, stepwise = _world(**sections), _world(**sections)
-    stepwise._fused_args = None  # the step-by-step path alone
+    stepwise._fused_cells = None  # the step-by-step path alone
     return fused, stepwise
 
 
@@ -319,7 +319,7 @@ def _drive(w: World, seconds: int) -> None:
 )
 def test_the_fused_second_gives_the_step_by_step_bits(sections, monkeypatch):
     fused, stepwise = _twins(**sections)
-    assert fused._fused_args is not None
+    assert fused._fused_cells is not None
     calls = []
     step_fused = World._step_fused
     monkeypatch.setattr(World, "_step_fused", lambda w, *a: calls.append(1) or step_fused(w, *a))
@@ -333,7 +333,7 @@ def test_the_fused_second_gives_the_step_by_step_bits(sections, monkeypatch):
 
 
 def test_the_fused_second_is_not_built_for_a_cannonball():
-    assert _world(fidelity={"srp": "cannonball"})._fused_args is None
+    assert _world(fidelity={"srp": "cannonball"})._fused_cells is None
 
 
 def test_the_fused_second_raises_the_models_own_error():
