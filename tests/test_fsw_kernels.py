@@ -285,6 +285,7 @@ PINNED = {
     "slew_reference_kernel": "test_slew_kernels_match_the_numpy_reference",
     "_triad": "test_align_attitude_kernel_matches_triad_and_scipy",
     "align_attitude_kernel": "test_align_attitude_kernel_matches_triad_and_scipy",
+    "_to_body": "test_tracking_kernels_match_the_float_law",
     "tracking_errors": "test_tracking_kernels_match_the_float_law",
     "tracking_torque": "test_tracking_kernels_match_the_float_law",
     "tracking_errors_kernel": "test_tracking_kernels_match_the_float_law",

@@ -271,6 +271,20 @@ def align_attitude_kernel(primary_b, primary_i, secondary_b, secondary_i, q):
 
 
 @numba.njit(cache=True, inline="always")
+def _to_body(ex, ey, ez, es, v1, v2, v3):
+    """``R_e^T v`` (reference axes -> body axes) for the unit error quaternion ``q_e`` =
+    (ex, ey, ez, es), scalar last: ``v + 2 q_v x (q_v x v) - 2 q_s (q_v x v)``."""
+    t1 = ey * v3 - ez * v2
+    t2 = ez * v1 - ex * v3
+    t3 = ex * v2 - ey * v1
+    return (
+        v1 + 2.0 * ((ey * t3 - ez * t2) - es * t1),
+        v2 + 2.0 * ((ez * t1 - ex * t3) - es * t2),
+        v3 + 2.0 * ((ex * t2 - ey * t1) - es * t3),
+    )
+
+
+@numba.njit(cache=True, inline="always")
 def tracking_errors(q, w, q_ref, w_ref, wdot_ref, lam):
     """Error coordinates of the law: ``(e, omega_e, s, omega_r, omega_r_dot)``, 3-tuples in
     body axes (rad, rad/s, rad/s^2).
@@ -301,19 +315,9 @@ def tracking_errors(q, w, q_ref, w_ref, wdot_ref, lam):
     k = 2.0 if sh < 1e-12 else 2.0 * math.atan2(sh, es) / sh
     e1, e2, e3 = k * ex, k * ey, k * ez
     ang = sh * k
-    # R_e^T v (reference axes -> body axes) = v + 2 q_v x (q_v x v) - 2 q_s (q_v x v).
-    t1 = ey * r3 - ez * r2
-    t2 = ez * r1 - ex * r3
-    t3 = ex * r2 - ey * r1
-    wd1 = r1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
-    wd2 = r2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
-    wd3 = r3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
-    t1 = ey * d3 - ez * d2
-    t2 = ez * d1 - ex * d3
-    t3 = ex * d2 - ey * d1
-    a1 = d1 + 2.0 * ((ey * t3 - ez * t2) - es * t1)
-    a2 = d2 + 2.0 * ((ez * t1 - ex * t3) - es * t2)
-    a3 = d3 + 2.0 * ((ex * t2 - ey * t1) - es * t3)
+    # The reference rate and acceleration in body axes (R_e^T, _to_body).
+    wd1, wd2, wd3 = _to_body(ex, ey, ez, es, r1, r2, r3)
+    a1, a2, a3 = _to_body(ex, ey, ez, es, d1, d2, d3)
     we1, we2, we3 = w1 - wd1, w2 - wd2, w3 - wd3
     # G(e) w_e = w_e + 1/2 e x w_e + c e x (e x w_e).
     if ang < 1e-4:
