@@ -1,10 +1,11 @@
-"""Benchmark: microseconds per ``FlightSoftware.step`` (the 1 Hz control step) on perfect knowledge.
+"""Benchmark: microseconds per flight-software step (the 1 Hz control step) on perfect knowledge.
 
 Runs the default scenario in closed loop on perfect knowledge for ``--duration`` (default 4 h:
 the first hour is SCIENCE with the initial eigen-axis slew, then a TCM with its slew and hold,
-then SCIENCE again: slew, then hold from about +3 h) and times every call of
-``FlightSoftware.step`` alone (knowledge read, executive every 10th step, mode actions, guidance,
-control, allocation; the world's propagation is not counted). Steps are grouped by mode and by
+then SCIENCE again: slew, then hold from about +3 h) and times the flight software's every
+step alone: ``FlightSoftware.step_controls`` where only control runs (the control step on the
+source's control view), else ``FlightSoftware.step`` (knowledge read, executive every 10th
+step, mode actions, guidance, control, allocation), the world's propagation not counted. Steps are grouped by mode and by
 whether an eigen-axis slew was under way at that step; the headline figures are SCIENCE hold
 and SCIENCE slew (mean over the steps, the executive's every 10th step included; median and 90th
 percentile beside it). A short run first loads (or compiles) the compiled kernels; its time is
@@ -25,23 +26,37 @@ from sim.scenario import default_scenario, parse_duration_s
 
 
 def _timed_run(duration_s: float, with_sensors: bool) -> tuple[dict, float]:
-    """Per-step wall times [s] of FlightSoftware.step keyed by (mode name, slewing), and the
-    run's total wall time [s]."""
+    """Per-step wall times [s] of the flight software (step_controls, or step where that
+    gives way) keyed by (mode name, slewing), and the run's total wall time [s]."""
     run = build(default_scenario(), with_sensors=with_sensors, knowledge="perfect")
     fsw = run.onboard.fsw
-    inner = fsw.step
+    inner, inner_controls = fsw.step, fsw.step_controls
     times: dict[tuple[str, bool], list[float]] = {}
     clock = time.perf_counter
+    declined = [0.0]  # a control-only step that gave way: counted with the full step after it
+
+    def keep(t_s, dt):
+        slewing = fsw.slew is not None and not fsw.slew.done(t_s)
+        times.setdefault((fsw.mode.name, slewing), []).append(dt)
 
     def step(t_s, measurements):
         t0 = clock()
         cmds = inner(t_s, measurements)
-        dt = clock() - t0
-        slewing = fsw.slew is not None and not fsw.slew.done(t_s)
-        times.setdefault((fsw.mode.name, slewing), []).append(dt)
+        keep(t_s, clock() - t0 + declined[0])
+        declined[0] = 0.0
         return cmds
 
-    fsw.step = step  # instance attribute: the runner calls onboard.fsw.step
+    def step_controls(t_s, measurements):
+        t0 = clock()
+        out = inner_controls(t_s, measurements)
+        if out is None:
+            declined[0] = clock() - t0
+        else:
+            keep(t_s, clock() - t0)
+        return out
+
+    # Instance attributes: the runner calls onboard.fsw's step_controls, then step if needed.
+    fsw.step, fsw.step_controls = step, step_controls
     t0 = clock()
     run.start(duration_s)
     run.advance_to(round(duration_s / run.world.clock.dt_s))
@@ -68,7 +83,7 @@ def main(argv: list[str] | None = None) -> dict:
     n = sum(len(v) for v in times.values())
     print(
         f"{duration / 3600:.1f} h closed loop on perfect knowledge in {wall:.2f} s, of which "
-        f"FlightSoftware.step {total:.2f} s ({n} steps, {1e6 * total / n:.1f} us per step)"
+        f"the flight software {total:.2f} s ({n} steps, {1e6 * total / n:.1f} us per step)"
     )
     print(f"{'mode':10s} {'slewing':8s} {'steps':>6s} {'mean us':>9s} {'median':>8s} {'p90':>8s}")
     out = {}

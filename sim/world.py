@@ -218,11 +218,7 @@ class World:
         if t == "wheels":
             self.cmd_wheel_torques_nm = self._vector(v, len(self.cmd_wheel_torques_nm), t)
         elif t == "thrusters":
-            forces = self._vector(v, len(self.cmd_thruster_forces_n), t)
-            # The same command again (the flight software sends one every control step) keeps
-            # the held object, so that the thruster cache (keyed on it) stays valid.
-            if forces.tolist() != self.cmd_thruster_forces_n.tolist():  # (finite: no NaN)
-                self.cmd_thruster_forces_n = forces
+            self._command_thrusters(v)
         elif t == "sep":
             throttle = float(v.get("throttle", 0.0)) if isinstance(v, dict) else float(v)
             if not 0.0 <= throttle <= 1.0:
@@ -233,17 +229,7 @@ class World:
                 self.cmd_sep_gimbal_rad = (float(g[0]), float(g[1]))
             self._update_sep()
         elif t == "wings":
-            try:
-                angle = float(v)  # the flight software's float
-            except (TypeError, ValueError):
-                a = np.asarray(v, dtype=object).reshape(-1)  # or a one-element array
-                try:
-                    angle = float(a[0]) if a.size == 1 else math.nan
-                except (TypeError, ValueError):
-                    angle = math.nan
-            if not math.isfinite(angle):
-                raise ValueError(f"command wings: expected 1 finite number, got {v!r}")
-            self.cmd_wing_angle_rad = angle
+            self._command_wings(v)
         elif t == "transmitter":
             self.state.transmitting = bool(v)
         elif t == "link_rate":  # bit/s, held across passes; None: plan each pass from the design
@@ -257,6 +243,35 @@ class World:
                 f"unknown command target {t!r}; targets: wheels, thrusters, sep, wings, "
                 f"transmitter, link_rate, instruments, load:<name> ({self.power.load_names})"
             )
+
+    def apply_controls(self, wing_angle_rad, wheel_torques_nm, thruster_forces_n) -> None:
+        """The three commands of a control step, as :meth:`apply` of "wings", "wheels" and
+        "thrusters" in that order (the flight software's step_controls gives them so)."""
+        self._command_wings(wing_angle_rad)
+        self.cmd_wheel_torques_nm = self._vector(
+            wheel_torques_nm, len(self.cmd_wheel_torques_nm), "wheels"
+        )
+        self._command_thrusters(thruster_forces_n)
+
+    def _command_thrusters(self, v) -> None:
+        forces = self._vector(v, len(self.cmd_thruster_forces_n), "thrusters")
+        # The same command again (the flight software sends one every control step) keeps the
+        # held object, so that the thruster cache (keyed on it) stays valid.
+        if forces.tolist() != self.cmd_thruster_forces_n.tolist():  # (finite: no NaN)
+            self.cmd_thruster_forces_n = forces
+
+    def _command_wings(self, v) -> None:
+        try:
+            angle = float(v)  # the flight software's float
+        except (TypeError, ValueError):
+            a = np.asarray(v, dtype=object).reshape(-1)  # or a one-element array
+            try:
+                angle = float(a[0]) if a.size == 1 else math.nan
+            except (TypeError, ValueError):
+                angle = math.nan
+        if not math.isfinite(angle):
+            raise ValueError(f"command wings: expected 1 finite number, got {v!r}")
+        self.cmd_wing_angle_rad = angle
 
     @staticmethod
     def _vector(v, n: int, name: str) -> np.ndarray:

@@ -652,6 +652,7 @@ def test_fused_step_matches_the_unfused_path_in_closed_loop(fsw_run):
     10 s): a compiled FlightSoftware flies, its unfused twin sees the same knowledge; every
     step's commands agree."""
     run = build(default_scenario(), with_sensors=False, knowledge="perfect")
+    run.onboard.controls_only = False  # every step a full one (tests/test_step_controls.py)
     fsw = run.onboard.fsw
     cfg = fsw.config
     src = _Replay()

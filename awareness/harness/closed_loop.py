@@ -65,6 +65,9 @@ class ClosedLoopOnboard:
         #: False when the knowledge source reads no measurement (perfect knowledge): the
         #: runner may then hand the fast sensors' samples over in larger batches.
         self.reads_measurements = bool(getattr(source, "reads_measurements", True))
+        #: True when the source offers a control view (perfect knowledge): the runner then
+        #: tries step_controls first at each control step.
+        self.controls_only = getattr(source, "control_view", None) is not None
         self.fsw = FlightSoftware(fsw_config(world.scenario, world.design, world.t0_s), source)
         self.period_s = self.fsw.period_s
         self.estimated = knowledge_factory is not None
@@ -83,6 +86,14 @@ class ClosedLoopOnboard:
         if self._innovations is not None:
             self._innovations.extend(self.fsw.last_knowledge.innovations)
         return cmds
+
+    def step_controls(self, t_s, measurements):
+        """FlightSoftware.step_controls: ``(wing angle, wheel torques, thruster forces)`` of a
+        step where only control runs, or None (then :meth:`step`)."""
+        controls = self.fsw.step_controls(t_s, measurements)
+        if controls is not None:
+            self._telemetry = None
+        return controls
 
     def innovation_log(self) -> dict | None:
         """Every innovation record of the run, columnar (None on perfect knowledge)."""

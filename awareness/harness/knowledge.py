@@ -31,6 +31,13 @@ class PerfectKnowledge:
         """The truth now (measurements and commands are not needed: it is perfect)."""
         return self.read()
 
+    def control_view(self) -> tuple:
+        """What the control step reads, as the truth holds it now (not copied: read at once,
+        kept by no one): ``(t_s, q_i_b, omega_b, wheel_speeds_rad_s, r_sc_sun_i,
+        r_earth_sun_i)``, the same values as :meth:`read`'s."""
+        st = self.world.state
+        return st.t_s, st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i, st.r_earth_sun_i
+
     def read(self) -> Knowledge:
         """A copy of the truth now: every array copied (the World updates its state in place),
         ``soc`` the mean over the packs.

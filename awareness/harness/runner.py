@@ -147,6 +147,7 @@ class Run:
         keep_dt = self.scenario.steps.record_s - 0.5 * world.clock.dt_s
         clock = world.clock
         take = self._take  # (samples are taken at once: a stop keeps what was sampled)
+        lean = onboard is not None and getattr(onboard, "controls_only", False)
         while clock.tick < tick:
             now = clock.tick
             n = min(self._stride - now % self._stride, tick - now)
@@ -188,8 +189,15 @@ class Run:
             if onboard is not None and now % k_ctl == 0:
                 t = world.t_s
                 ready, self.pending = _available(self.pending, t)
-                for c in onboard.step(t, Reports(ready)):
-                    world.apply(c)
+                reports = Reports(ready)
+                # A step where only control runs (on perfect knowledge) gives its three
+                # commands as values; the others, or any onboard, the list of Commands.
+                controls = onboard.step_controls(t, reports) if lean else None
+                if controls is not None:
+                    world.apply_controls(*controls)
+                else:
+                    for c in onboard.step(t, reports):
+                        world.apply(c)
             if now % k_rec == 0:
                 self.recorder.append(world, onboard)
                 if bar is not None:

@@ -144,13 +144,22 @@ class FlightSoftware:
         self.measurements_seen = 0
         self._aligned_since: float | None = None
         self._last_commands: list[Command] = []
+        self._lean_last: tuple | None = None  # a control-only step's (t, wing, wheel torques)
+        #: The Knowledge of the last :meth:`step` (a control-only step, :meth:`step_controls`,
+        #: reads the source's control view and makes none).
         self.last_knowledge: Knowledge | None = None
+        # A source whose knowledge is a read of what it holds may offer the arrays the control
+        # step reads (KnowledgeSource.control_view): the steps where only control runs then
+        # need no Knowledge, and no Command objects (step_controls).
+        self._control_view = getattr(knowledge_source, "control_view", None)
         self.link_plans: list[dict] = []  # each downlink's planned rate and margin probability
         self.compiled = bool(compiled)
         self._step_arrays = _ControlStepArrays(
             self.controller, self.wheels, self.desat, d.body, d.arrays, self._antenna_b
         )
         self._q_target_k = np.zeros(4)  # q_target as the kernel reads it (set with q_target)
+        self._no_forces = np.zeros(self.thrusters.n)  # thrusters idle (step_controls)
+        self._no_forces.setflags(write=False)
 
     # --- the step ---------------------------------------------------------------------------
 
@@ -158,6 +167,14 @@ class FlightSoftware:
         """One control step: knowledge from the source (fed the measurements that arrived and
         the last step's commands), then executive, mode actions, attitude control."""
         self.measurements_seen += len(measurements)
+        if self._lean_last is not None:  # the last step was control-only: its commands
+            t, wing, tau = self._lean_last
+            self._lean_last = None
+            self._last_commands = [
+                Command(t, "wings", wing),
+                Command(t, "wheels", tau),
+                Command(t, "thrusters", np.zeros(self.thrusters.n)),
+            ]
         k = self.knowledge.update(t_s, measurements, self._last_commands)
         self.last_knowledge = k
         cmds: list[Command] = []
@@ -171,6 +188,68 @@ class FlightSoftware:
             cmds += self._attitude_control(k)
         self._last_commands = cmds
         return cmds
+
+    def step_controls(
+        self, t_s: float, measurements: list[Measurement]
+    ) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """A step where only control runs, on the knowledge source's control view: the wings'
+        angle [rad], the wheel torques [N m] and the thruster forces [N] that :meth:`step`
+        would command now (its last three commands, and its only ones), or None, with nothing
+        done, when this step needs :meth:`step`: a source without a control view, the
+        executive due, a TCM, no target yet, a desaturation, the transmitter to switch, or a
+        refusal of the kernel (which :meth:`step` reports). The same state after as
+        :meth:`step`, but for ``last_knowledge`` (see there)."""
+        view = self._control_view
+        if (
+            view is None
+            or not self.compiled
+            or self._n % self._k_exec == 0
+            or self.mode == Mode.TCM
+            or self.q_target is None
+        ):
+            return None
+        t, q_i_b, omega_b, wheel_speeds, r_sc_sun_i, r_earth_sun_i = view()
+        ka, slew = self._step_arrays, self.slew
+        out = ka.out
+        active, wing, perr, terr, cos_beam = control_step_kernel(
+            t,
+            q_i_b,
+            omega_b,
+            wheel_speeds,
+            r_sc_sun_i,
+            r_earth_sun_i,
+            ka.no_slew if slew is None else slew._state,
+            slew is not None,
+            self._q_target_k,
+            self.desat_active,
+            ka.cfg,
+            ka.geom,
+            ka.n_rotors,
+            ka.n_wings,
+            out,
+        )  # (the kernel only reads; on None, step() calls it again with the same inputs)
+        if active or math.isnan(wing):
+            return None
+        if self.mode == Mode.DOWNLINK:
+            if math.isnan(cos_beam):
+                return None
+            transmit = math.acos(min(1.0, cos_beam)) < self.half_beam_rad
+        else:
+            transmit = False
+        if transmit != self.transmit:
+            return None
+        # What step() and _control_step() leave, in the same values.
+        self.measurements_seen += len(measurements)
+        self._n += 1
+        tau = out[6:].copy()
+        self.desat_active = False
+        self._last = {
+            "pointing_error_deg": math.degrees(perr),
+            "tracking_error_deg": math.degrees(terr),
+            "u_b": out[:3].copy(),
+        }
+        self._lean_last = (t, wing, tau)
+        return wing, tau, self._no_forces
 
     def _executive_step(self, k: Knowledge) -> list[Command]:
         new = self.executive.update(k)

@@ -131,6 +131,12 @@ class KnowledgeSource(Protocol):
     the flight software issued at the last step; it returns the belief at ``t_s``. Estimators,
     the factor graph and the detectors are KnowledgeSources built from the design alone;
     guidance, control and the executive never know which one they fly on.
+
+    A source whose belief is a read of what it holds, with no update to make from the
+    measurements (the harness's perfect knowledge), may also offer ``control_view() ->
+    (t_s, q_i_b, omega_b, wheel_speeds_rad_s, r_sc_sun_i, r_earth_sun_i)``: the values its
+    Knowledge would hold, which the flight software reads at once (not kept) on the steps
+    where only control runs (FlightSoftware.step_controls).
     """
 
     label: str
