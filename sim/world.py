@@ -261,8 +261,11 @@ class World:
             self.cmd_thruster_forces_n = forces
 
     def _command_wings(self, v) -> None:
+        if type(v) is float and math.isfinite(v):  # the flight software's
+            self.cmd_wing_angle_rad = v
+            return
         try:
-            angle = float(v)  # the flight software's float
+            angle = float(v)
         except (TypeError, ValueError):
             a = np.asarray(v, dtype=object).reshape(-1)  # or a one-element array
             try:

@@ -188,8 +188,11 @@ class Run:
                 now += n
             if onboard is not None and now % k_ctl == 0:
                 t = world.t_s
-                ready, self.pending = _available(self.pending, t)
-                reports = Reports(ready)
+                if self.pending:
+                    ready, self.pending = _available(self.pending, t)
+                    reports = Reports(ready)
+                else:  # (on perfect knowledge, most steps: the samples are held)
+                    reports = _NO_REPORTS
                 # A step where only control runs (on perfect knowledge) gives its three
                 # commands as values; the others, or any onboard, the list of Commands.
                 controls = onboard.step_controls(t, reports) if lean else None
@@ -345,6 +348,9 @@ class Run:
             reason=reason,
             wall_s=wall_s,
         )
+
+
+_NO_REPORTS = Reports(())
 
 
 def _available(pending: list, t_s: float) -> tuple[list, list]:
