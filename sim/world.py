@@ -130,6 +130,7 @@ class World:
         # Commands (held until changed).
         self.cmd_wheel_torques_nm = np.zeros(w.count)
         self.cmd_thruster_forces_n = np.zeros(d.thrusters.count)
+        self._controls_thrusters: tuple = (None, None)  # (see apply_controls)
         self.cmd_sep_throttle = 0.0
         self.cmd_sep_gimbal_rad = (0.0, 0.0)
         self.cmd_wing_angle_rad = 0.0
@@ -251,7 +252,17 @@ class World:
         self.cmd_wheel_torques_nm = self._vector(
             wheel_torques_nm, len(self.cmd_wheel_torques_nm), "wheels"
         )
-        self._command_thrusters(thruster_forces_n)
+        # The same read-only array as last time, and the command it left still held: nothing
+        # to check or change (the flight software's idle thrusters, every step).
+        seen, held = self._controls_thrusters
+        if thruster_forces_n is not seen or self.cmd_thruster_forces_n is not held:
+            self._command_thrusters(thruster_forces_n)
+            readonly = (
+                type(thruster_forces_n) is np.ndarray and not thruster_forces_n.flags.writeable
+            )
+            self._controls_thrusters = (
+                (thruster_forces_n, self.cmd_thruster_forces_n) if readonly else (None, None)
+            )
 
     def _command_thrusters(self, v) -> None:
         forces = self._vector(v, len(self.cmd_thruster_forces_n), "thrusters")

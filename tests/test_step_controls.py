@@ -94,16 +94,21 @@ def test_most_steps_are_control_only_and_every_mode_gives_way_when_it_must(twins
     assert np.count_nonzero(np.diff(record.table["transmit_cmd"])) >= 1
 
 
-@pytest.fixture()
-def mid_run():
-    """A perfect-knowledge run 20 min in (a control step just taken), at a step where only
-    control runs (not the executive's)."""
+@pytest.fixture(scope="module")
+def _mid_run():
     run = build(default_scenario(), knowledge="perfect")
     run.start(3600.0)
     k = run.world.clock.every(run.onboard.period_s)
     run.advance_to(12_000 + 3 * k)
     assert run.onboard.fsw._n % run.onboard.fsw._k_exec != 0
     return run
+
+
+@pytest.fixture()
+def mid_run(_mid_run):
+    """A perfect-knowledge run 20 min in (a control step just taken), at a step where only
+    control runs (not the executive's): a copy of its own for each test."""
+    return _mid_run.fork()
 
 
 def _state(fsw: FlightSoftware) -> dict:
@@ -200,3 +205,22 @@ def test_apply_controls_names_a_bad_command(mid_run, args, name):
     forces = np.zeros(n_t) if forces is None else np.resize(np.asarray(forces, float), n_t)
     with pytest.raises(ValueError, match=f"command {name}"):
         world.apply_controls(wing, tau, forces)
+
+
+def test_apply_controls_rechecks_the_thrusters_after_any_other_command(mid_run):
+    """The idle thrusters' read-only array is taken without a check while the command it left
+    is held; a thruster command in between (a desaturation's, by apply) is undone by it."""
+    world = mid_run.world
+    tau = np.zeros(len(world.cmd_wheel_torques_nm))
+    idle = np.zeros(len(world.cmd_thruster_forces_n))
+    idle.setflags(write=False)
+    world.apply_controls(0.0, tau, idle)
+    held = world.cmd_thruster_forces_n
+    world.apply_controls(0.0, tau, idle)
+    assert world.cmd_thruster_forces_n is held
+    firing = np.zeros_like(idle)
+    firing[0] = 0.5
+    world.apply(Command(0.0, "thrusters", firing))
+    assert world.cmd_thruster_forces_n[0] == 0.5
+    world.apply_controls(0.0, tau, idle)
+    assert not world.cmd_thruster_forces_n.any()
