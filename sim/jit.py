@@ -32,10 +32,10 @@ import time
 import warnings
 from pathlib import Path
 
-#: The package directories whose modules are hashed (every .py file below them): every module
-#: with a kernel is in one of them, and so is every constant a kernel reads.
+#: The package directories whose modules are hashed (every .py file below them), and single
+#: modules: every module with a kernel is among them, and so is every constant a kernel reads.
 ROOT = Path(__file__).resolve().parent.parent
-HASHED = ("sim", "awareness/onboard")
+HASHED = ("sim", "awareness/onboard", "awareness/harness/quiet.py")
 PREFIX = "kernels-"
 PRUNE_AFTER_DAYS = 14.0
 
@@ -55,7 +55,11 @@ def source_hash() -> str:
 
 def hashed_files() -> list[Path]:
     """The hashed source files, in a fixed order."""
-    return sorted(p for d in HASHED for p in (ROOT / d).rglob("*.py"))
+    files = []
+    for d in HASHED:
+        path = ROOT / d
+        files += [path] if path.suffix == ".py" else list(path.rglob("*.py"))
+    return sorted(p for p in files if p.is_file())
 
 
 def _base() -> Path:

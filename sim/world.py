@@ -485,6 +485,22 @@ class World:
             return (False, np.zeros((1, 3)), np.zeros(1), np.zeros((1, 3)), np.zeros(3))
         return (True, c.positions_b, c.radii2_m2, c.moments_kg_m, c.moment_sum_kg_m)
 
+    def quiet_now(self) -> bool:
+        """Whether the World's next seconds can run as quiet seconds (awareness.harness.quiet):
+        the fused second's, with the thrusters idle and their command unchanged, past the
+        first power step."""
+        return (
+            self._fused_cells is not None
+            and not self._first_power_step
+            and self.cmd_sep_throttle == 0.0
+            and self._sep_power_w == 0.0
+            and self._sep_thrust_n == 0.0
+            and self._sep_supply_fraction == 1.0
+            and not self._thrusters_firing
+            and self._thruster_cache_key is self.cmd_thruster_forces_n
+            and not any(self.cmd_thruster_forces_n.tolist())
+        )
+
     def _fused_due(self) -> bool:
         """Whether this tick starts with a power step that the fused kernel can take (the SEP
         thruster idle: a burn's thrust depends on the power step's shortfall)."""
@@ -505,23 +521,29 @@ class World:
         power step and the ticks) the kernel does the power step alone. A stage the kernel
         refuses is finished on the step-by-step path, which raises the model's own error (or
         takes an array's slow MPP solver)."""
-        st, pw = self.state, self.power
         tick = self.clock.tick
         between = (
             tick % self.k_comms == 0
             or tick % self.k_orbit == 0
             or self._thruster_cache_key is not self.cmd_thruster_forces_n
         )
+        args = self.fused_args(0 if between else m, history, row)
+        stage = WS.world_step_kernel(*args)
+        self.fused_finish(stage, args, m, history, row, between)
+
+    def fused_args(self, m: int, history: AttitudeHistory | None, row: int) -> list:
+        """The arguments of :func:`sim.models.world_step.world_step_kernel` for the power step
+        due now and ``m`` ticks after it (each read from its owner now, so that none can go
+        stale; its outputs ``f_srp``, ``t_srp``, ``t_dist`` fresh arrays, ``out`` the World's
+        own), in the kernel's order (``WS.ARG_*`` name the slots others change)."""
+        st, pw = self.state, self.power
         wh, rs = self.wheels, self._rotors
-        elapsed = self.clock.elapsed_s
-        age = pw.age_at_start_s + elapsed
-        dt_power = self.scenario.steps.power_s
+        age = pw.age_at_start_s + self.clock.elapsed_s
         extra = self._extra_load_w(self._sep_power_w)  # (the SEP thruster idle: 0 W)
         wing = float(st.wing_angles_rad[0])
         plates = self.disturbances.plates(wing)  # (cached while the wings stay put)
-        f_srp, t_srp, t_dist, out = np.empty(3), np.empty(3), np.empty(3), self._fused_out
-        stage = WS.world_step_kernel(
-            0 if between else m, self.clock.dt_s, wing, self.cmd_wing_angle_rad,
+        return [
+            m, self.clock.dt_s, wing, self.cmd_wing_angle_rad,
             WING_GIMBAL_RATE_RAD_S * self.clock.dt_s,
             st.q_i_b, st.omega_b, st.wheel_speeds_rad_s, st.r_sc_sun_i, st.r_sb_sun_i,
             st.mass_kg / self.design.wet_mass_kg, GM_SUN_M3_S2, self.gm_sb, *self._fused_cells,
@@ -530,7 +552,8 @@ class World:
             pw.fidelity_power != "low", age, pw.arrays_lf._geom, pw._apar, pw._cells,
             pw._thermal, st.array_power_w, st.array_voltage_v, st.array_current_a,
             st.array_temperature_k, pw._cos, pw._status,
-            pw._converter_hf, pw._cpar, pw.load_ratings_w, pw.loads_on, extra, dt_power,
+            pw._converter_hf, pw._cpar, pw.load_ratings_w, pw.loads_on, extra,
+            self.scenario.steps.power_s,
             pw._battery_hf, pw._bpar, pw._soc_tab, pw._ocv_tab, pw._capacity_scale,
             pw._voltage_offset, pw.throughput_ah, st.battery_soc, st.battery_polarization_v,
             st.battery_current_a, st.battery_voltage_v, st.battery_capacity_wh,
@@ -538,22 +561,40 @@ class World:
             wh.max_speed_rad_s, st.thruster_torque_b, rs.J, rs.J_inv, rs.axes, rs.inertia,
             st.wheel_torques_nm,
             *((history.q_i_b, history.omega_b, row) if history is not None else _NO_HISTORY),
-            st.u_sun_b, f_srp, t_srp, t_dist, out,
-        )  # fmt: skip
+            st.u_sun_b, np.empty(3), np.empty(3), np.empty(3), self._fused_out,
+        ]  # fmt: skip
+
+    def fused_finish(
+        self,
+        stage: int,
+        args: list,
+        m: int,
+        history: AttitudeHistory | None,
+        row: int,
+        between: bool = False,
+    ) -> None:
+        """What follows :func:`~sim.models.world_step.world_step_kernel`'s call on ``args``
+        (:meth:`fused_args`) that returned ``stage``: the state its outputs set, a refused
+        stage finished on the step-by-step path, and (``between``: the kernel ran no tick)
+        the tick's events and the ``m`` ticks, else what follows them."""
+        st, pw = self.state, self.power
+        age, extra, dt_power = args[WS.ARG_AGE], args[WS.ARG_EXTRA_LOAD], args[WS.ARG_DT_POWER]
         if stage == WS.STAGE_GEOMETRY:  # the checking path raises the reason
             self._update_slow()
             self._first_power_step = False
             self._events_after_slow()
             self._run_ticks(m, history, row)
             return
-        (irradiance, p_in, p_loads, shortfall, bus_v, status, k, done, wing_end) = out.tolist()
+        (irradiance, p_in, p_loads, shortfall, bus_v, status, k, done, wing_end) = args[
+            WS.ARG_OUT
+        ].tolist()
         st.irradiance_w_m2 = irradiance
-        st.srp_force_i = self._srp_force_i = f_srp
-        st.srp_torque_b = t_srp
-        st.disturbance_torque_b = t_dist
+        st.srp_force_i = self._srp_force_i = args[WS.ARG_F_SRP]
+        st.srp_torque_b = args[WS.ARG_T_SRP]
+        st.disturbance_torque_b = args[WS.ARG_T_DIST]
         if stage == WS.STAGE_ARRAYS:
             pw._arrays_fallback(st, irradiance, age)
-            pw.step(st, dt_power, extra, elapsed)
+            pw.step(st, dt_power, extra, self.clock.elapsed_s)
             between = True  # the ticks are still to run
         else:
             st.solar_power_w = p_in

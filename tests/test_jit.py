@@ -50,13 +50,21 @@ def test_the_project_s_kernels_cache_in_the_hashed_directory_and_no_one_else_s()
 
 def test_a_change_to_any_hashed_module_changes_the_directory(tmp_path, monkeypatch):
     for rel in jit.HASHED:
-        shutil.copytree(PROJECT / rel, tmp_path / rel, ignore=shutil.ignore_patterns("__pycache__"))
+        if rel.endswith(".py"):  # a single module
+            (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(PROJECT / rel, tmp_path / rel)
+        else:
+            shutil.copytree(
+                PROJECT / rel, tmp_path / rel, ignore=shutil.ignore_patterns("__pycache__")
+            )
     monkeypatch.setattr(jit, "ROOT", tmp_path)
     before = jit.source_hash()
     assert len(before) == 16 and int(before, 16) >= 0
-    f = tmp_path / "sim" / "models" / "constants.py"  # a constant a kernel may freeze
-    f.write_text(f.read_text() + "\n# changed\n")
-    assert jit.source_hash() != before
+    for rel in ("sim/models/constants.py", "awareness/harness/quiet.py"):  # a directory's, a file
+        f = tmp_path / rel
+        f.write_text(f.read_text() + "\n# changed\n")
+        assert jit.source_hash() != before
+        before = jit.source_hash()
 
 
 def test_unwritable_base_is_refused(tmp_path):

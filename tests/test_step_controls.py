@@ -32,18 +32,23 @@ def _scenario():
     )
 
 
-def _run(controls_only: bool):
+def _run(controls_only: bool, quiet: bool = False):
+    """The all-modes scenario for three hours on perfect knowledge: with control-only steps
+    or not, and with quiet seconds (awareness.harness.quiet, tests/test_quiet.py) or not."""
     run = build(_scenario(), knowledge="perfect")
     assert run.onboard.controls_only  # perfect knowledge offers its control view
     run.onboard.controls_only = controls_only
     run.start(HOURS * 3600.0)
+    if not quiet:
+        run._quiet = None
     run.advance_to(round(HOURS * 3600.0 / run.world.clock.dt_s))
     return run
 
 
 @pytest.fixture(scope="module")
 def twins():
-    """The same run with control-only steps and without, and what each step_controls gave."""
+    """The same run with control-only steps (no quiet seconds) and without, and what each
+    step_controls gave."""
     calls: list = []
     real = FlightSoftware.step_controls
 

@@ -25,15 +25,27 @@ from typing import Any
 import numpy as np
 
 from awareness.harness.columns import truth_columns
+from awareness.harness.quiet import (
+    QUIET_UNRECORDED,
+    SNAP_SCALARS,
+    STOP_CONTROL,
+    STOP_WORLD,
+    quiet_seconds_kernel,
+    snap_layout,
+)
 from awareness.harness.record import MeasurementRecorder, RunRecord
 from awareness.harness.recorder import Recorder
+from awareness.onboard.executive import Mode
 from faults import FaultInjector, FaultSpec, FaultSpecError, faults_from_tables
+from sim.disturbances import PLATES_REBUILD_RAD
+from sim.models import world_step as WS
 from sim.models.constants import GM_SUN_M3_S2
 from sim.models.design import dispersed_ephemeris
 from sim.models.interfaces import MeasurementBlock, Reports
 from sim.scenario import Scenario, ScenarioError, design_of, sensors_config
 from sim.seeding import RunSeeds
 from sim.sensors import SensorSuite
+from sim.sensors.groups import ScalarGroup
 from sim.world import AttitudeHistory, World, jd_to_s
 
 #: The largest record simulate() will hold in memory [bytes] unless told otherwise: a one-day
@@ -91,6 +103,7 @@ class Run:
     _cap: int = 1
     _rows: int = 0  # history rows held, from tick _row0_tick on
     _row0_tick: int = 0
+    _quiet: Any = None  # quiet seconds' scratch (awareness.harness.quiet), None: not used
 
     def columns(self) -> list:
         """The record's columns: the World's truth and commands, and the onboard's."""
@@ -135,6 +148,7 @@ class Run:
                     self._stride, min(self._k_rec, 10_000) // self._stride * self._stride
                 )
             self._history = AttitudeHistory(self._cap)
+            self._quiet = _QuietScratch.for_run(self)
         if onboard is not None:
             for c in onboard.step(world.t_s, []):
                 world.apply(c)
@@ -148,10 +162,17 @@ class Run:
         clock = world.clock
         take = self._take  # (samples are taken at once: a stop keeps what was sampled)
         lean = onboard is not None and getattr(onboard, "controls_only", False)
+        quiet = self._quiet
         while clock.tick < tick:
             now = clock.tick
             n = min(self._stride - now % self._stride, tick - now)
-            if suite is None:
+            if quiet is not None and now % k_ctl == 0 and (s := self._quiet_span(now, tick)):
+                # Quiet seconds in one compiled call (awareness.harness.quiet); then on with
+                # the next, or with this tick's control step if it needs the full step.
+                if self._run_quiet(s, now, keep_dt):
+                    continue
+                now = clock.tick
+            elif suite is None:
                 world.advance(n)
                 now += n
             else:
@@ -205,6 +226,102 @@ class Run:
                 self.recorder.append(world, onboard)
                 if bar is not None:
                     bar.update(k_rec)
+
+    def _quiet_span(self, now: int, tick: int) -> int:
+        """How many quiet seconds (awareness.harness.quiet) can run from tick ``now`` (a
+        control step just taken) short of ``tick``: 0 when fewer than two."""
+        world, fsw = self.world, self.onboard.fsw
+        if (
+            world.injector is not None
+            or self.pending
+            or fsw.mode == Mode.TCM
+            or fsw.q_target is None
+            or fsw.desat_active
+            or not world.quiet_now()
+        ):
+            return 0
+        k, k_rec, k_exec = self._k_ctl, self._k_rec, fsw._k_exec
+        k_comms, k_orbit = world.k_comms, world.k_orbit
+        others = self._quiet.others
+        n = 0
+        for s in range(QUIET_MAX_SECONDS):
+            start = now + s * k
+            end = start + k
+            if (
+                end >= tick  # (the call's last step, and its samples, on the usual path)
+                or end % k_rec == 0
+                or start % k_comms == 0
+                or start % k_orbit == 0
+                or (fsw._n + s) % k_exec == 0
+                or self._rows + end - now > self._cap
+                or any(end % kk == 0 for kk in others)
+            ):
+                break
+            n = s + 1
+        return n if n >= 2 else 0
+
+    def _run_quiet(self, n_seconds: int, now: int, keep_dt: float) -> bool:
+        """Run ``n_seconds`` quiet seconds from tick ``now`` (awareness.harness.quiet) and
+        leave everything as the second-by-second loop would; False when the last second run
+        still needs its control step (the full step)."""
+        world, st, onboard = self.world, self.world.state, self.onboard
+        fsw, q = onboard.fsw, self._quiet
+        h, k = self._history, self._k_ctl
+        r0 = self._rows
+        if r0 == 0:
+            self._row0_tick = now + 1
+        args = world.fused_args(k, h, r0)
+        cmd = args[WS.ARG_CMD].copy()  # the kernel's own, which the control steps update
+        args[WS.ARG_CMD] = cmd
+        orbit, ka, slew = world.orbit, fsw._step_arrays, fsw.slew
+        result = q.result
+        quiet_seconds_kernel(
+            n_seconds, now, world.clock.t0_s, world.power.age_at_start_s,
+            world.disturbances._plates_angle, PLATES_REBUILD_RAD, st.wing_angles_rad,
+            *args,
+            orbit.t_valid_s, orbit._anchor_r, orbit._anchor_v, orbit._anchor_a, q.r, q.v,
+            h.u_sun_b,
+            ka.no_slew if slew is None else slew._state, slew is not None, fsw._q_target_k,
+            ka.cfg, ka.geom, ka.n_rotors, ka.n_wings, ka.out, fsw.mode == Mode.DOWNLINK,
+            fsw.transmit, fsw.half_beam_rad,
+            q.snap, q.t_rows, q.ctl_rows, result,
+        )  # fmt: skip
+        done, applied, stop, stage = (int(x) for x in result[:4])
+        if done:  # the World as _step_fused and _after_ticks leave it, and the groups' holds
+            world.clock.tick = now + done * k
+            st.t_s = world.clock.t_s
+            r, v = q.r.copy(), q.v.copy()
+            st.r_sc_sun_i, st.r_sb_sun_i, st.r_earth_sun_i = r[0], r[1], r[2]
+            st.v_sc_sun_i, st.v_sb_sun_i, st.v_earth_sun_i = v[0], v[1], v[2]
+            last = q.snap[done - 1]
+            for name, j in q.scalars:
+                setattr(st, name, float(last[j]))
+            st.srp_force_i = world._srp_force_i = args[WS.ARG_F_SRP]
+            st.srp_torque_b = args[WS.ARG_T_SRP]
+            st.disturbance_torque_b = args[WS.ARG_T_DIST]
+            self._rows = r0 + done * k
+            self.sensors._last_due_tick = world.clock.tick
+            q.hold_groups(st, now, done)
+        if applied:  # the flight software as step_controls and the World as apply_controls
+            world.cmd_wheel_torques_nm = cmd
+            world.cmd_wing_angle_rad = wing = float(result[4])
+            fsw._n += applied
+            c = q.ctl_rows[applied - 1]
+            fsw._last = {
+                "pointing_error_deg": math.degrees(c[0]),
+                "tracking_error_deg": math.degrees(c[1]),
+                "u_b": c[2:5].copy(),
+            }
+            fsw._lean_last = (float(q.t_rows[applied - 1]), wing, cmd.copy())
+            onboard._telemetry = None
+        if stop == STOP_WORLD:  # that second's refused stage on the World's own path
+            args[WS.ARG_AGE] = world.power.age_at_start_s + world.clock.elapsed_s
+            world.fused_finish(stage, args, k, h, self._rows)
+            h.u_sun_b[self._rows : self._rows + k] = st.u_sun_b
+            self._rows += k
+            self._take(self.sensors.hold_due(st, world.t_s, self._slow), keep_dt)
+            return False
+        return stop != STOP_CONTROL
 
     def _hold(self, n: int) -> None:
         """Advance the world ``n`` ticks, keeping each tick's attitude, body rate and Sun
@@ -351,6 +468,75 @@ class Run:
 
 
 _NO_REPORTS = Reports(())
+
+#: The most quiet seconds in one call (an executive step comes every 10 s by default).
+QUIET_MAX_SECONDS = 16
+
+
+class _QuietScratch:
+    """What a run's quiet seconds (awareness.harness.quiet) need besides the run's objects:
+    the kernel's scratch, where each group field lies in its per-second rows, and the periods
+    [ticks] of the sensors that are not groups (a quiet second has none due)."""
+
+    def __init__(self, run: Run, layout: dict) -> None:
+        width = layout[""][1]
+        self.layout = layout
+        self.snap = np.empty((QUIET_MAX_SECONDS, width))
+        self.t_rows = np.empty(QUIET_MAX_SECONDS)
+        self.ctl_rows = np.empty((QUIET_MAX_SECONDS, 5))
+        self.result = np.empty(5)
+        self.r, self.v = np.empty((3, 3)), np.empty((3, 3))
+        self.scalars = [(name, layout[name][0]) for name in SNAP_SCALARS]
+        self.groups = [(kk, x) for kk, x in run._slow if isinstance(x, ScalarGroup)]
+        self.others = [kk for kk, x in run._slow if not isinstance(x, ScalarGroup)]
+        self.k = run._k_ctl
+
+    @classmethod
+    def for_run(cls, run: Run) -> _QuietScratch | None:
+        """The scratch, or None where quiet seconds do not apply to ``run``: not on perfect
+        knowledge, a World that the fused second does not take (sim.world), control and power
+        steps not one per stride, a group reading what a quiet second changes but does not
+        record (awareness.harness.quiet.SNAP_*)."""
+        world, onboard = run.world, run.onboard
+        if (
+            onboard is None
+            or not getattr(onboard, "controls_only", False)
+            or not onboard.fsw.compiled
+            or not run._defer
+            or world._fused_cells is None
+            or not run._k_ctl == run._stride == world.k_power
+        ):
+            return None
+        layout = snap_layout(world.state)
+        for _, x in run._slow:
+            if isinstance(x, ScalarGroup):
+                fields = x._field_names if x.kind == "element" else ["u_sun_b", "irradiance_w_m2"]
+                if any(f in QUIET_UNRECORDED for f in fields if f not in layout):
+                    return None
+        return cls(run, layout)
+
+    def hold_groups(self, state, now: int, done: int) -> None:
+        """Each group's samples due at the ends of the ``done`` seconds from tick ``now``."""
+        k = self.k
+        for kk, g in self.groups:
+            rows = [s for s in range(done) if (now + (s + 1) * k) % kk == 0]
+            if rows:
+                g.hold_rows(state, self.t_rows[rows], _RowsOf(self.layout, self.snap[rows], state))
+
+
+class _RowsOf:
+    """A field's value at each quiet second held: its recorded rows (SNAP_*), or the state's
+    value (which a quiet second leaves as it is) repeated."""
+
+    def __init__(self, layout: dict, snap: np.ndarray, state) -> None:
+        self.layout, self.snap, self.state = layout, snap, state
+
+    def __call__(self, f: str) -> np.ndarray:
+        span = self.layout.get(f)
+        if span is not None:
+            return self.snap[:, span[0] : span[1]]
+        x = np.atleast_1d(getattr(self.state, f))
+        return np.broadcast_to(x, (len(self.snap), x.size))
 
 
 def _available(pending: list, t_s: float) -> tuple[list, list]:

@@ -17,6 +17,7 @@ model's own error, or, for an array whose MPP did not converge, falls back to th
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numba
@@ -133,6 +134,16 @@ def world_step_kernel(
         wing_angle = gimbal_slew_kernel(n_ticks, wing_angle, wing_command, wing_step)
     out[OUT_WING] = wing_angle
     return STAGE_DONE
+
+
+_PARAMS = tuple(inspect.signature(world_step_kernel.py_func).parameters)
+#: Slots of world_step_kernel's arguments (World.fused_args) that callers read or change.
+(ARG_TICKS, ARG_WING, ARG_WING_COMMAND, ARG_R_SC, ARG_R_SB, ARG_AGE, ARG_EXTRA_LOAD,
+ ARG_DT_POWER, ARG_CMD, ARG_H0, ARG_F_SRP, ARG_T_SRP, ARG_T_DIST, ARG_OUT) = (
+    _PARAMS.index(n)
+    for n in ("n_ticks", "wing_angle", "wing_command", "r_sc", "r_sb", "age", "extra_load",
+              "dt_power", "cmd", "h0", "f_srp", "t_srp", "t_dist", "out")
+)  # fmt: skip
 
 
 __all__ = ["OUT_SIZE", "STAGE_ARRAYS", "STAGE_BUS", "STAGE_DONE", "STAGE_GEOMETRY",

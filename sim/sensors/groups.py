@@ -283,6 +283,31 @@ class ScalarGroup:
         self._held = r + 1
         self.n_samples += 1
 
+    def hold_rows(self, state: Any, t_rows: np.ndarray, rows_of) -> None:
+        """:meth:`hold` at each time of ``t_rows`` at once, the truth of each read from
+        ``rows_of(field)``: that field at each of the times, as (len(t_rows), size) rows (the
+        element kind: its fields; the Sun cosines: ``u_sun_b`` and ``irradiance_w_m2``)."""
+        k = len(t_rows)
+        if CHANGES[0] != self._changes_seen:  # (as hold)
+            self._changes_seen = CHANGES[0]
+            if tuple(i.version for i in self._inputs) != self._versions:
+                if self._held:
+                    raise RuntimeError(f"{self.name}: a fault input changed while samples held")
+                self._derive()
+        r = self._held
+        while r + k > len(self._held_t):
+            self._grow(state)
+        self._held_t[r : r + k] = t_rows
+        if self.kind == "element":
+            buf = self._held_buf[r : r + k]
+            for f, a, b in self._slices:
+                buf[:, a:b] = rows_of(f)
+        else:
+            self._held_u[r : r + k] = rows_of("u_sun_b")
+            self._held_g[r : r + k] = rows_of("irradiance_w_m2")[:, 0]
+        self._held = r + k
+        self.n_samples += k
+
     def _grow(self, state: Any) -> None:
         if self._take_index is None and self.kind == "element":
             self._layout(state)
