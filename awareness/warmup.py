@@ -513,15 +513,34 @@ def plan(entries: list[dict], jobs: int | None, startup_s: float) -> tuple[float
 
 
 def _order(share: list[dict]) -> list[dict]:
-    """Callers first (their callees then compile inside them), except that entries calling a
-    kernel of another share go last (by then that share has likely cached it)."""
+    """Callees before their callers (each compile is then the kernel's own, a few seconds at
+    most: a Ctrl-C, which takes effect between kernels, is not held up by a whole tree of
+    callees), longest first among those ready; entries calling a kernel of another share go
+    last (by then that share has likely cached it)."""
     here = {f"{e['module']}:{e['qualname']}" for e in share}
 
     def key(e: dict):
         foreign = any(c not in here for c in e.get("calls", ()))
         return (foreign, -float(e.get("inclusive_s", 0.0) or 0.0), e["id"])
 
-    return sorted(share, key=key)
+    left = sorted(share, key=key)
+    done: set[str] = set()
+    out: list[dict] = []
+    while left:
+        # The first (in key order) whose callees of this share are all placed; a cycle, which
+        # kernels cannot form, would take the first as it stands.
+        i = next(
+            (
+                i
+                for i, e in enumerate(left)
+                if all(c in done or c not in here for c in e.get("calls", ()))
+            ),
+            0,
+        )
+        e = left.pop(i)
+        out.append(e)
+        done.add(f"{e['module']}:{e['qualname']}")
+    return out
 
 
 def _cpus() -> int:

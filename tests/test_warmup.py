@@ -319,3 +319,15 @@ def _alive(pid: int) -> bool:
     except (OSError, IndexError):
         return False
     return state != "Z"
+
+
+def test_a_share_compiles_callees_before_their_callers():
+    """So that each compile is the kernel's own and a Ctrl-C is not held up by a whole tree."""
+    m = load_manifest()
+    _, shares = warmup.plan(m["entries"], 2, m["worker_startup_s"])
+    for share in shares:
+        here = {f"{e['module']}:{e['qualname']}" for e in share}
+        seen: set[str] = set()
+        for e in share:
+            assert all(c in seen for c in e.get("calls", ()) if c in here), e["id"]
+            seen.add(f"{e['module']}:{e['qualname']}")
