@@ -7,6 +7,7 @@ happens (the executive, a TCM, the transmitter, a desaturation)."""
 from __future__ import annotations
 
 import copy
+import functools
 
 import numpy as np
 import pytest
@@ -32,6 +33,7 @@ def _scenario():
     )
 
 
+@functools.cache  # (read, never changed: the full one serves two modules)
 def _run(controls_only: bool, quiet: bool = False):
     """The all-modes scenario for three hours on perfect knowledge: with control-only steps
     or not, and with quiet seconds (awareness.harness.quiet, tests/test_quiet.py) or not."""
