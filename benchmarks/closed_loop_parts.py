@@ -12,8 +12,13 @@ per part, microseconds per simulated second and seconds per simulated day:
   groups keep each second's truth, and ``sensors.flush``: the groups' held seconds sampled in
   one pass; ``sensors.sample``: whole-suite samples (fault ticks);
 * ``onboard.step``: the flight software's control step, its knowledge source included
-  (on estimates: the filters);
-* ``world.apply``, ``recorder``: commands into the World, rows into the record;
+  (on estimates: the filters); ``onboard.controls``: a control-only step on perfect
+  knowledge (FlightSoftware.step_controls, tried first there);
+* ``quiet``: runs of quiet seconds on perfect knowledge in one compiled call (World second,
+  groups' holds and control step: awareness.harness.quiet), the World's part in them not in
+  ``world.advance``;
+* ``world.apply``, ``world.apply_controls``, ``recorder``: commands into the World, rows into
+  the record;
 * ``rest``: the runner's own loop (counting, queueing, availability).
 
 The timers cost ~0.3 us a call, so the parts add up to a little more than an untimed run;
@@ -29,7 +34,7 @@ import time
 
 from awareness.harness.closed_loop import ClosedLoopOnboard
 from awareness.harness.recorder import Recorder
-from awareness.harness.runner import simulate
+from awareness.harness.runner import Run, simulate
 from sim.scenario import default_scenario, parse_duration_s
 from sim.sensors.suite import SensorSuite
 from sim.world import World
@@ -42,7 +47,10 @@ PARTS = (
     (SensorSuite, "flush_groups", "sensors.flush"),
     (SensorSuite, "sample_items", "sensors.sample"),
     (ClosedLoopOnboard, "step", "onboard.step"),
+    (ClosedLoopOnboard, "step_controls", "onboard.controls"),
+    (Run, "_run_quiet", "quiet"),
     (World, "apply", "world.apply"),
+    (World, "apply_controls", "world.apply_controls"),
     (Recorder, "append", "recorder"),
 )
 
