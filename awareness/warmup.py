@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import contextlib
 import importlib
 import json
 import os
@@ -201,6 +202,45 @@ def missing(bound: list[tuple[dict, Any, tuple]]) -> list[tuple[dict, Any, tuple
 # --- compiling ------------------------------------------------------------------------------
 
 
+#: The Ctrl-Cs noted while a warm-up defers them (:func:`_deferred_sigint`), else None.
+_SIGINT: list[int] | None = None
+
+
+@contextlib.contextmanager
+def _deferred_sigint():
+    """While it is entered (in the main thread, SIGINT not ignored): a Ctrl-C is noted, not
+    raised where it lands, and :func:`_check_interrupt` raises it at the next safe point.
+    Inside a compilation, or a load from numba's cache, it would reach Python in an LLVM
+    callback, which swallows the KeyboardInterrupt (the warm-up, and then the run, would go
+    on as if nothing had been pressed). Nested entries do nothing; on leaving, a Ctrl-C noted
+    and not yet raised is raised."""
+    global _SIGINT
+    active = (
+        _SIGINT is None
+        and threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # (a worker: the parent's)
+    )
+    if not active:
+        yield
+        return
+    _SIGINT = noted = []
+    old = signal.signal(signal.SIGINT, lambda *_: noted.append(1))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        _SIGINT = None
+    if noted:
+        raise KeyboardInterrupt
+
+
+def _check_interrupt() -> None:
+    """Raise the Ctrl-C noted while deferred (:class:`_deferred_sigint`), if any."""
+    if _SIGINT:
+        _SIGINT.clear()
+        raise KeyboardInterrupt
+
+
 def _compile(items: list[tuple[dict, Any, Any]], force: bool) -> tuple[int, list[str]]:
     """Compile each (entry, dispatcher, sig) in order, the dispatcher None for an entry still
     to be bound (its module imported here: a kernel with an explicit signature compiles then);
@@ -210,46 +250,35 @@ def _compile(items: list[tuple[dict, Any, Any]], force: bool) -> tuple[int, list
     patched: list = []
     bypassed: set[int] = set()
     redone: set[int] = set()
-    # Ctrl-C inside a compilation reaches numba in an LLVM callback, which swallows it (the
-    # compilation then fails and the run would go on): note it, and raise it between kernels.
-    stop: list[int] = []
-    in_main = (
-        threading.current_thread() is threading.main_thread()
-        and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # (a worker: the parent's)
-    )
-    old = signal.signal(signal.SIGINT, lambda *_: stop.append(1)) if in_main else None
-    try:
-        for e, d, sig in items:
-            if stop:
-                raise KeyboardInterrupt
-            if d is None:
-                got, more = _bind([e])
-                problems += more
-                if not got:
-                    continue
-                _, d, sig = got[0]
-            if force and id(d) not in bypassed:
-                patched += _bypass_cache_loads(bypassed)
-            try:
-                if not d._can_compile:  # compiled at its definition, on import
-                    if force and id(d) not in redone:
-                        redone.add(id(d))
-                        d.recompile()
-                    if tuple(sig) not in d.overloads:
-                        raise LookupError("not among its explicit signatures")
-                else:
-                    d.compile(sig)
-                n += 1
-            except Exception as exc:
-                msg = str(exc).strip().splitlines()
-                problems.append(f"{e['id']}: {type(exc).__name__}: {msg[0] if msg else ''}")
-        if stop:
-            raise KeyboardInterrupt
-    finally:
-        if in_main:
-            signal.signal(signal.SIGINT, old)
-        for d in patched:
-            d._cache.__dict__.pop("load_overload", None)
+    with _deferred_sigint():
+        try:
+            for e, d, sig in items:
+                _check_interrupt()
+                if d is None:
+                    got, more = _bind([e])
+                    problems += more
+                    if not got:
+                        continue
+                    _, d, sig = got[0]
+                if force and id(d) not in bypassed:
+                    patched += _bypass_cache_loads(bypassed)
+                try:
+                    if not d._can_compile:  # compiled at its definition, on import
+                        if force and id(d) not in redone:
+                            redone.add(id(d))
+                            d.recompile()
+                        if tuple(sig) not in d.overloads:
+                            raise LookupError("not among its explicit signatures")
+                    else:
+                        d.compile(sig)
+                    n += 1
+                except Exception as exc:
+                    msg = str(exc).strip().splitlines()
+                    problems.append(f"{e['id']}: {type(exc).__name__}: {msg[0] if msg else ''}")
+            _check_interrupt()
+        finally:
+            for d in patched:
+                d._cache.__dict__.pop("load_overload", None)
     return n, problems
 
 
@@ -282,6 +311,8 @@ def _worker(conn, ppid: int) -> None:
     """(In a spawned process.) Get numba ready while the parent checks the cache, then compile
     the share it sends (None: nothing to do) and send a report back."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides (and terminates us)
+    if hasattr(signal, "pthread_sigmask"):  # (blocked as we were started: see _start)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     threading.Thread(target=_watch_parent, args=(ppid,), daemon=True).start()
     try:
         from numba.core.registry import cpu_target
@@ -377,7 +408,12 @@ class _Workers:
             expected = sum(float(e.get("inclusive_s", 0.0) or 0.0) for e in share)
             got = None
             try:
-                if conn.poll(max(120.0, 10.0 * expected)):
+                deadline = time.monotonic() + max(120.0, 10.0 * expected)
+                while not conn.poll(0.1):  # (in slices: a Ctrl-C noted meanwhile is raised)
+                    _check_interrupt()
+                    if time.monotonic() > deadline:
+                        break
+                else:
                     got = conn.recv()
             except (EOFError, OSError):
                 got = None
@@ -625,7 +661,8 @@ def warm_up(
         "shares_s": [],
     }
     try:
-        _warm_up(report, jobs, force, manifest, announce)
+        with _deferred_sigint():  # (a Ctrl-C is raised between kernels, never lost in one)
+            _warm_up(report, jobs, force, manifest, announce)
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # a bug of ours must not stop a run
@@ -784,6 +821,7 @@ def _check_and_compile(
     deferred = [e for e in entries if e["module"] in eager]
     _note_indexes(stats, bound)
     todo = bound if force else missing(bound)
+    _check_interrupt()
     imported_compiles = 0
     if not todo and deferred:
         # All else is cached: import those modules here, as the run would (their kernels are
@@ -838,6 +876,11 @@ def _start(p) -> None:
 
     main = sys.modules.get("__main__")
     in_main_thread = threading.current_thread() is threading.main_thread()
+    # A Ctrl-C while the disposition is SIG_IGN would be lost here: SIGINT is blocked meanwhile
+    # (Linux keeps a blocked signal pending even while ignored), and arrives once restored.
+    block = in_main_thread and hasattr(signal, "pthread_sigmask")
+    if block:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     old = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main_thread else None
     sys.modules["__main__"] = types.ModuleType("__main__")
     try:
@@ -847,6 +890,8 @@ def _start(p) -> None:
             sys.modules["__main__"] = main
         if in_main_thread:
             signal.signal(signal.SIGINT, old)
+        if block:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 # --- writing the manifest -------------------------------------------------------------------

@@ -331,3 +331,21 @@ def test_a_share_compiles_callees_before_their_callers():
         for e in share:
             assert all(c in seen for c in e.get("calls", ()) if c in here), e["id"]
             seen.add(f"{e['module']}:{e['qualname']}")
+
+
+def test_a_ctrl_c_during_the_warm_up_is_held_to_a_safe_point_never_lost():
+    """Inside numba a KeyboardInterrupt would reach Python in an LLVM callback and be
+    swallowed: the warm-up notes a Ctrl-C and raises it between kernels (or on leaving)."""
+    with pytest.raises(KeyboardInterrupt):
+        with warmup._deferred_sigint():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # (delivered: noted, not raised)
+            with warmup._deferred_sigint():  # nested: the outer one holds it
+                pass
+            with pytest.raises(KeyboardInterrupt):
+                warmup._check_interrupt()
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with warmup._deferred_sigint():
+        warmup._check_interrupt()  # nothing noted: nothing raised
