@@ -231,6 +231,9 @@ def test_ctrl_c_during_the_warm_up_exits_130_and_leaves_no_worker(tmp_path, comm
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        # SIGINT as a terminal delivers it, even where this test runs with it ignored (a
+        # background job of a non-interactive shell)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     children: set[int] = set()
     deadline = time.monotonic() + 60.0
@@ -333,7 +336,16 @@ def test_a_share_compiles_callees_before_their_callers():
             seen.add(f"{e['module']}:{e['qualname']}")
 
 
-def test_a_ctrl_c_during_the_warm_up_is_held_to_a_safe_point_never_lost():
+@pytest.fixture()
+def python_sigint():
+    """Python's own SIGINT handler, even where the tests run with SIGINT ignored (a background
+    job of a non-interactive shell)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_a_ctrl_c_during_the_warm_up_is_held_to_a_safe_point_never_lost(python_sigint):
     """Inside numba a KeyboardInterrupt would reach Python in an LLVM callback and be
     swallowed: the warm-up notes a Ctrl-C and raises it between kernels (or on leaving)."""
     with pytest.raises(KeyboardInterrupt):
