@@ -176,3 +176,17 @@ def test_a_fork_of_a_run_with_quiet_seconds_goes_on_the_same(default_2h):
     run.advance_to(end)
     twin.advance_to(end)
     _same_runs(run, twin, 7200.0)
+
+
+def test_the_quiet_kernel_takes_the_world_s_arguments_as_the_world_step_kernel_does():
+    """quiet_seconds_kernel passes World.fused_args through as a block: its parameters there
+    are world_step_kernel's, in the same order (a change to one must be made to the other)."""
+    import inspect
+
+    from awareness.harness.quiet import quiet_seconds_kernel
+    from sim.models.world_step import world_step_kernel
+
+    world = list(inspect.signature(world_step_kernel.py_func).parameters)
+    quiet = list(inspect.signature(quiet_seconds_kernel.py_func).parameters)
+    start = quiet.index(world[0])
+    assert quiet[start : start + len(world)] == world

@@ -209,25 +209,11 @@ class FlightSoftware:
         ):
             return None
         t, q_i_b, omega_b, wheel_speeds, r_sc_sun_i, r_earth_sun_i = view()
-        ka, slew = self._step_arrays, self.slew
-        out = ka.out
-        active, wing, perr, terr, cos_beam = control_step_kernel(
-            t,
-            q_i_b,
-            omega_b,
-            wheel_speeds,
-            r_sc_sun_i,
-            r_earth_sun_i,
-            ka.no_slew if slew is None else slew._state,
-            slew is not None,
-            self._q_target_k,
-            self.desat_active,
-            ka.cfg,
-            ka.geom,
-            ka.n_rotors,
-            ka.n_wings,
-            out,
-        )  # (the kernel only reads; on None, step() calls it again with the same inputs)
+        # (the kernel only reads; on None, step() calls it again with the same inputs)
+        active, wing, perr, terr, cos_beam = self._control_kernel(
+            t, q_i_b, omega_b, wheel_speeds, r_sc_sun_i, r_earth_sun_i
+        )
+        out = self._step_arrays.out
         if active or math.isnan(wing):
             return None
         if self.mode == Mode.DOWNLINK:
@@ -458,24 +444,9 @@ class FlightSoftware:
         self._tcm_actions(k, cmds)
         if self.q_target is None:
             self._set_target(k.q_i_b, k)
-        ka, slew = self._step_arrays, self.slew
-        out = ka.out
-        active, wing, perr, terr, cos_beam = control_step_kernel(
-            t,
-            k.q_i_b,
-            k.omega_b,
-            k.wheel_speeds_rad_s,
-            k.r_sc_sun_i,
-            k.r_earth_sun_i,
-            ka.no_slew if slew is None else slew._state,
-            slew is not None,
-            self._q_target_k,
-            self.desat_active,
-            ka.cfg,
-            ka.geom,
-            ka.n_rotors,
-            ka.n_wings,
-            out,
+        out = self._step_arrays.out
+        active, wing, perr, terr, cos_beam = self._control_kernel(
+            t, k.q_i_b, k.omega_b, k.wheel_speeds_rad_s, k.r_sc_sun_i, k.r_earth_sun_i
         )
         if math.isnan(wing):  # the Sun's direction undefined: the public functions say why
             best_wing_angle_rad(self._arrays, Q.rotate_inverse(k.q_i_b, _unit(-k.r_sc_sun_i)))
@@ -504,6 +475,29 @@ class FlightSoftware:
         }
         cmds.append(Command.trusted(t, "wheels", tau))
         cmds.append(Command.trusted(t, "thrusters", forces))
+
+    def _control_kernel(self, t, q_i_b, omega_b, wheel_speeds, r_sc_sun_i, r_earth_sun_i):
+        """control_step_kernel on this knowledge and the guidance, desaturation and design
+        the flight software holds: ``(desat_active, wing_angle_rad, pointing_error_rad,
+        tracking_error_rad, cos_antenna_earth)``, the torques in ``_step_arrays.out``."""
+        ka, slew = self._step_arrays, self.slew
+        return control_step_kernel(
+            t,
+            q_i_b,
+            omega_b,
+            wheel_speeds,
+            r_sc_sun_i,
+            r_earth_sun_i,
+            ka.no_slew if slew is None else slew._state,
+            slew is not None,
+            self._q_target_k,
+            self.desat_active,
+            ka.cfg,
+            ka.geom,
+            ka.n_rotors,
+            ka.n_wings,
+            ka.out,
+        )
 
     def _attitude_control(self, k: Knowledge) -> list[Command]:
         t = k.t_s

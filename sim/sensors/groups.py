@@ -263,12 +263,8 @@ class ScalarGroup:
         """Take the sample due at ``t_s`` later (:meth:`flush`): keep what it reads of
         ``state`` now. The fault inputs must not change while samples are held (the runner
         takes them before a fault acts); the draws are taken at the flush, in the same order."""
-        if CHANGES[0] != self._changes_seen:  # some input somewhere changed: ours?
-            self._changes_seen = CHANGES[0]
-            if tuple(i.version for i in self._inputs) != self._versions:
-                if self._held:
-                    raise RuntimeError(f"{self.name}: a fault input changed while samples held")
-                self._derive()
+        if CHANGES[0] != self._changes_seen:
+            self._inputs_changed()
         r = self._held
         if r == len(self._held_t):
             self._grow(state)
@@ -288,12 +284,8 @@ class ScalarGroup:
         ``rows_of(field)``: that field at each of the times, as (len(t_rows), size) rows (the
         element kind: its fields; the Sun cosines: ``u_sun_b`` and ``irradiance_w_m2``)."""
         k = len(t_rows)
-        if CHANGES[0] != self._changes_seen:  # (as hold)
-            self._changes_seen = CHANGES[0]
-            if tuple(i.version for i in self._inputs) != self._versions:
-                if self._held:
-                    raise RuntimeError(f"{self.name}: a fault input changed while samples held")
-                self._derive()
+        if CHANGES[0] != self._changes_seen:
+            self._inputs_changed()
         r = self._held
         while r + k > len(self._held_t):
             self._grow(state)
@@ -307,6 +299,15 @@ class ScalarGroup:
             self._held_g[r : r + k] = rows_of("irradiance_w_m2")[:, 0]
         self._held = r + k
         self.n_samples += k
+
+    def _inputs_changed(self) -> None:
+        """Some declared input somewhere changed: re-derive the members' arrays if one of
+        theirs did (refused while samples are held: they were taken with the old ones)."""
+        self._changes_seen = CHANGES[0]
+        if tuple(i.version for i in self._inputs) != self._versions:
+            if self._held:
+                raise RuntimeError(f"{self.name}: a fault input changed while samples held")
+            self._derive()
 
     def _grow(self, state: Any) -> None:
         if self._take_index is None and self.kind == "element":
