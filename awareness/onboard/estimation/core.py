@@ -228,6 +228,39 @@ def _matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _matmul_bt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A B^T by loops (as _matmul of A and B.T, the same products in the same order, without
+    a second signature of _matmul for the transposed view)."""
+    n, k = A.shape
+    m = B.shape[0]
+    C = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(k):
+                acc += A[i, r] * B[j, r]
+            C[i, j] = acc
+    return C
+
+
+@numba.njit(cache=True)
+def _sym_sum(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``0.5 * ((A + B) + (A + B)^T)`` element by element, the operations of numpy's
+    ``S = A + B; 0.5 * (S + S.T)`` in the same order (loops compile in a fraction of the time
+    numba's array expressions take)."""
+    n = A.shape[0]
+    S = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            S[i, j] = A[i, j] + B[i, j]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (S[i, j] + S[j, i])
+    return out
+
+
+@numba.njit(cache=True)
 def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     """One Kalman update, compiled: ``(code, nis, log_likelihood, dx, P_new, S)``.
 
@@ -238,9 +271,8 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     reference is :func:`joseph_update` and :func:`innovation_stats` (tests pin the two)."""
     n = P.shape[0]
     m = nu.size
-    PHt = _matmul(P, H.T)
-    S = _matmul(H, PHt) + R
-    S = 0.5 * (S + S.T)
+    PHt = _matmul_bt(P, H)
+    S = _sym_sum(_matmul(H, PHt), R)
     ok, L = cholesky_lower(S)
     if not ok:
         return _S_NOT_PD, 0.0, 0.0, np.zeros(n), P.copy(), S
@@ -266,16 +298,20 @@ def kalman_kernel(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
             for k in range(i + 1, m):
                 acc -= L[k, i] * Kt[k, c]
             Kt[i, c] = acc / L[i, i]
-    K = Kt.T.copy()
+    K = np.empty((n, m))
+    for i in range(n):
+        for k in range(m):
+            K[i, k] = Kt[k, i]
     dx = np.zeros(n)
     for i in range(n):
         for k in range(m):
             dx[i] += K[i, k] * nu[k]
-    A = -_matmul(K, H)
+    A = _matmul(K, H)
     for i in range(n):
+        for j in range(n):
+            A[i, j] = -A[i, j]
         A[i, i] += 1.0
-    P_new = _matmul(_matmul(A, P), A.T) + _matmul(_matmul(K, R), Kt)
-    P_new = 0.5 * (P_new + P_new.T)
+    P_new = _sym_sum(_matmul_bt(_matmul(A, P), A), _matmul(_matmul(K, R), Kt))
     ok, _ = cholesky_lower(P_new)
     return (_OK if ok else _P_NOT_PD), nis, ll, dx, P_new, S
 
