@@ -72,6 +72,12 @@ class OrbitPropagator:
         else:
             r, v = np.empty((3, 3)), np.empty((3, 3))
             O.taylor_kernel(tau, self._anchor_r, self._anchor_v, self._anchor_a, r, v)
+        self.set_state(st, r, v)
+
+    @staticmethod
+    def set_state(st: TruthState, r: np.ndarray, v: np.ndarray) -> None:
+        """Positions ``r`` [m] and velocities ``v`` [m/s] (rows: spacecraft, small body, Earth;
+        heliocentric inertial, as taylor_kernel gives them) into the state, as row views."""
         st.r_sc_sun_i, st.r_sb_sun_i, st.r_earth_sun_i = r[0], r[1], r[2]
         st.v_sc_sun_i, st.v_sb_sun_i, st.v_earth_sun_i = v[0], v[1], v[2]
 

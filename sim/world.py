@@ -492,10 +492,7 @@ class World:
         return (
             self._fused_cells is not None
             and not self._first_power_step
-            and self.cmd_sep_throttle == 0.0
-            and self._sep_power_w == 0.0
-            and self._sep_thrust_n == 0.0
-            and self._sep_supply_fraction == 1.0
+            and self._sep_idle()
             and not self._thrusters_firing
             and self._thruster_cache_key is self.cmd_thruster_forces_n
             and not any(self.cmd_thruster_forces_n.tolist())
@@ -506,13 +503,36 @@ class World:
         thruster idle: a burn's thrust depends on the power step's shortfall)."""
         tick = self.clock.tick
         return (
-            tick % self.k_power == 0
-            and (tick > 0 or self._first_power_step)
-            and self.cmd_sep_throttle == 0.0
+            tick % self.k_power == 0 and (tick > 0 or self._first_power_step) and self._sep_idle()
+        )
+
+    def _sep_idle(self) -> bool:
+        """The SEP thruster neither commanded nor thrusting nor drawing power."""
+        return (
+            self.cmd_sep_throttle == 0.0
             and self._sep_power_w == 0.0
             and self._sep_thrust_n == 0.0
             and self._sep_supply_fraction == 1.0
         )
+
+    def quiet_finish(
+        self, n_ticks: int, r: np.ndarray, v: np.ndarray, scalars: dict, args: list
+    ) -> None:
+        """What ``n_ticks`` ticks of quiet seconds (awareness.harness.quiet) leave, as
+        :meth:`fused_finish` and :meth:`_after_ticks` would: the clock; the orbit's positions
+        ``r`` [m] and velocities ``v`` [m/s] at the end (rows: spacecraft, small body, Earth;
+        copied); the last second's ``scalars`` (TruthState name -> value); its disturbance
+        outputs (``args``: the :meth:`fused_args` the quiet seconds were run with). The
+        attitude, wheels, wings, arrays and batteries the kernel updated in place."""
+        st = self.state
+        self.clock.tick += n_ticks
+        st.t_s = self.clock.t_s
+        self.orbit.set_state(st, r.copy(), v.copy())
+        for name, value in scalars.items():
+            setattr(st, name, value)
+        st.srp_force_i = self._srp_force_i = args[WS.ARG_F_SRP]
+        st.srp_torque_b = args[WS.ARG_T_SRP]
+        st.disturbance_torque_b = args[WS.ARG_T_DIST]
 
     def _step_fused(self, m: int, history: AttitudeHistory | None, row: int) -> None:
         """The power step due now and ``m`` attitude ticks in one compiled call: the same

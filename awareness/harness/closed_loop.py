@@ -95,6 +95,12 @@ class ClosedLoopOnboard:
             self._telemetry = None
         return controls
 
+    def controls_taken(self, *args) -> None:
+        """FlightSoftware.controls_taken (control-only steps run by the harness: quiet
+        seconds), the telemetry to be read again."""
+        self.fsw.controls_taken(*args)
+        self._telemetry = None
+
     def innovation_log(self) -> dict | None:
         """Every innovation record of the run, columnar (None on perfect knowledge)."""
         return None if self._innovations is None else self._innovations.table()

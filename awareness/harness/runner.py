@@ -273,7 +273,10 @@ class Run:
         args = world.fused_args(k, h, r0)
         cmd = args[WS.ARG_CMD].copy()  # the kernel's own, which the control steps update
         args[WS.ARG_CMD] = cmd
-        orbit, ka, slew = world.orbit, fsw._step_arrays, fsw.slew
+        orbit = world.orbit
+        slew_state, has_slew, q_target, _, cfg, geom, n_rotors, n_wings, ctl_out = (
+            fsw.control_args()
+        )  # (no desaturation under way: _quiet_span)
         result = q.result
         quiet_seconds_kernel(
             n_seconds, now, world.clock.t0_s, world.power.age_at_start_s,
@@ -281,39 +284,26 @@ class Run:
             *args,
             orbit.t_valid_s, orbit._anchor_r, orbit._anchor_v, orbit._anchor_a, q.r, q.v,
             h.u_sun_b,
-            ka.no_slew if slew is None else slew._state, slew is not None, fsw._q_target_k,
-            ka.cfg, ka.geom, ka.n_rotors, ka.n_wings, ka.out, fsw.mode == Mode.DOWNLINK,
-            fsw.transmit, fsw.half_beam_rad,
+            slew_state, has_slew, q_target, cfg, geom, n_rotors, n_wings, ctl_out,
+            fsw.mode == Mode.DOWNLINK, fsw.transmit, fsw.half_beam_rad,
             q.snap, q.t_rows, q.ctl_rows, result,
         )  # fmt: skip
         done, applied, stop, stage = (int(x) for x in result[:4])
         if done:  # the World as _step_fused and _after_ticks leave it, and the groups' holds
-            world.clock.tick = now + done * k
-            st.t_s = world.clock.t_s
-            r, v = q.r.copy(), q.v.copy()
-            st.r_sc_sun_i, st.r_sb_sun_i, st.r_earth_sun_i = r[0], r[1], r[2]
-            st.v_sc_sun_i, st.v_sb_sun_i, st.v_earth_sun_i = v[0], v[1], v[2]
             last = q.snap[done - 1]
-            for name, j in q.scalars:
-                setattr(st, name, float(last[j]))
-            st.srp_force_i = world._srp_force_i = args[WS.ARG_F_SRP]
-            st.srp_torque_b = args[WS.ARG_T_SRP]
-            st.disturbance_torque_b = args[WS.ARG_T_DIST]
+            world.quiet_finish(
+                done * k, q.r, q.v, {name: float(last[j]) for name, j in q.scalars}, args
+            )
             self._rows = r0 + done * k
             self.sensors._last_due_tick = world.clock.tick
             q.hold_groups(st, now, done)
         if applied:  # the flight software as step_controls and the World as apply_controls
             world.cmd_wheel_torques_nm = cmd
             world.cmd_wing_angle_rad = wing = float(result[4])
-            fsw._n += applied
             c = q.ctl_rows[applied - 1]
-            fsw._last = {
-                "pointing_error_deg": math.degrees(c[0]),
-                "tracking_error_deg": math.degrees(c[1]),
-                "u_b": c[2:5].copy(),
-            }
-            fsw._lean_last = (float(q.t_rows[applied - 1]), wing, cmd.copy())
-            onboard._telemetry = None
+            onboard.controls_taken(
+                applied, float(q.t_rows[applied - 1]), wing, cmd.copy(), c[0], c[1], c[2:5].copy()
+            )
         if stop == STOP_WORLD:  # that second's refused stage on the World's own path
             args[WS.ARG_AGE] = world.power.age_at_start_s + world.clock.elapsed_s
             world.fused_finish(stage, args, k, h, self._rows)

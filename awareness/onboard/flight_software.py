@@ -224,18 +224,34 @@ class FlightSoftware:
             transmit = False
         if transmit != self.transmit:
             return None
-        # What step() and _control_step() leave, in the same values.
-        self.measurements_seen += len(measurements)
-        self._n += 1
         tau = out[6:].copy()
+        self.measurements_seen += len(measurements)
+        self.controls_taken(1, t, wing, tau, perr, terr, out[:3].copy())
+        return wing, tau, self._no_forces
+
+    def controls_taken(
+        self,
+        n_steps: int,
+        t_s: float,
+        wing_angle_rad: float,
+        wheel_torques_nm: np.ndarray,
+        pointing_error_rad: float,
+        tracking_error_rad: float,
+        u_b: np.ndarray,
+    ) -> None:
+        """What ``n_steps`` control-only steps leave (as :meth:`step` and its control step
+        would), given the last one's time, commands (wing angle, wheel torques; the thrusters
+        idle), errors and control torque [N m, body]: :meth:`step_controls` calls it, and so
+        does the harness after it ran such steps on this flight software's kernel and arrays
+        (awareness.harness.quiet)."""
+        self._n += n_steps
         self.desat_active = False
         self._last = {
-            "pointing_error_deg": math.degrees(perr),
-            "tracking_error_deg": math.degrees(terr),
-            "u_b": out[:3].copy(),
+            "pointing_error_deg": math.degrees(pointing_error_rad),
+            "tracking_error_deg": math.degrees(tracking_error_rad),
+            "u_b": u_b,
         }
-        self._lean_last = (t, wing, tau)
-        return wing, tau, self._no_forces
+        self._lean_last = (t_s, wing_angle_rad, wheel_torques_nm)
 
     def _executive_step(self, k: Knowledge) -> list[Command]:
         new = self.executive.update(k)
@@ -480,14 +496,17 @@ class FlightSoftware:
         """control_step_kernel on this knowledge and the guidance, desaturation and design
         the flight software holds: ``(desat_active, wing_angle_rad, pointing_error_rad,
         tracking_error_rad, cos_antenna_earth)``, the torques in ``_step_arrays.out``."""
-        ka, slew = self._step_arrays, self.slew
         return control_step_kernel(
-            t,
-            q_i_b,
-            omega_b,
-            wheel_speeds,
-            r_sc_sun_i,
-            r_earth_sun_i,
+            t, q_i_b, omega_b, wheel_speeds, r_sc_sun_i, r_earth_sun_i, *self.control_args()
+        )
+
+    def control_args(self) -> tuple:
+        """control_step_kernel's arguments after the knowledge: the slew's state, whether there
+        is one, the held target, the desaturation's state, the design's arrays (cfg, geom,
+        n_rotors, n_wings) and the output array (awareness.harness.quiet runs the kernel on
+        them too)."""
+        ka, slew = self._step_arrays, self.slew
+        return (
             ka.no_slew if slew is None else slew._state,
             slew is not None,
             self._q_target_k,
