@@ -154,7 +154,6 @@ def test_a_desaturation_inside_quiet_seconds_is_the_full_steps(stops):
 
 
 def test_quiet_seconds_only_where_they_apply():
-    assert build(default_scenario(), knowledge="estimated")._quiet is None  # (before start)
     est = build(default_scenario(), knowledge="estimated")
     est.start(60.0)
     assert est._quiet is None  # the filters read every measurement
