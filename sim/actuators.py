@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from sim.components import Component
+from sim.models import portable
 from sim.models.attitude import wheel_torque_kernel
 from sim.models.design import RPM_TO_RAD_S, SepDesign, ThrustersDesign
 
@@ -143,7 +144,7 @@ class SepThruster:
         Ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
         scale = float(self.component.inputs["thrust_scale"])
         f = throttle * self.max_thrust_n * scale
-        return (Ry @ Rx @ self.axis_b) * f, throttle * self.power_w
+        return portable.matvec(portable.matmul(Ry, Rx), self.axis_b) * f, throttle * self.power_w
 
     def mass_flow_kg_s(self, thrust_n: float) -> float:
         return thrust_n / self.exhaust_speed_m_s

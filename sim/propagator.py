@@ -18,6 +18,7 @@ import numpy as np
 from sim.models import environment as E
 from sim.models import gravity as G
 from sim.models import orbit as O
+from sim.models import portable
 from sim.models.constants import GM_SUN_M3_S2
 from sim.state import TruthState
 
@@ -108,7 +109,7 @@ class OrbitPropagator:
             st.r_sc_sun_i, st.v_sc_sun_i = r_sb + x[:3], v_sb + x[3:]
         st.r_sb_sun_i, st.v_sb_sun_i = r_sb, v_sb
         st.r_earth_sun_i, st.v_earth_sun_i = self.ephemeris.earth_state_i(t + dt)
-        d_sb = float(np.linalg.norm(st.r_sc_sb_i))
+        d_sb = portable.norm(st.r_sc_sb_i)
         if about_sun and d_sb < self.soi_m:
             st.integration_center = "small_body"
         elif not about_sun and d_sb > SOI_HYSTERESIS * self.soi_m:

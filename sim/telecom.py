@@ -28,6 +28,7 @@ import numpy as np
 
 from sim.components import Component
 from sim.models import comms as C
+from sim.models import portable
 from sim.state import TruthState
 
 GO_BACK_N_WINDOW = C.GO_BACK_N_WINDOW
@@ -114,9 +115,9 @@ class CommsSystem:
 
     def step(self, state: TruthState, R_i_b: np.ndarray, dt_s: float, instruments_on: bool) -> None:
         los_i = state.r_earth_sun_i - state.r_sc_sun_i
-        rng = math.sqrt(float(los_i @ los_i))
-        bore_i = R_i_b @ self.boresight_b
-        cos_off = float(bore_i @ los_i) / rng
+        rng = portable.norm(los_i)
+        bore_i = portable.matvec(R_i_b, self.boresight_b)
+        cos_off = portable.dot(bore_i, los_i) / rng
         off = math.acos(min(1.0, max(-1.0, cos_off))) + float(
             self.transmitter.inputs["mispointing_rad"]
         )

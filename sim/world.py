@@ -43,6 +43,7 @@ from sim.electrical import PowerSystem, sun_geometry
 from sim.models import attitude as A
 from sim.models import environment as E
 from sim.models import orbit as O
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models import world_step as WS
 from sim.models.constants import AU_M, DAY_S, GM_SUN_M3_S2, J2000_JD
@@ -186,7 +187,7 @@ class World:
             r_rel, v_rel = ini.range_m * d, -ini.approach_speed_m_s * d
         st.r_sc_sun_i = r_sb + r_rel
         st.v_sc_sun_i = v_sb + v_rel
-        st.integration_center = "small_body" if np.linalg.norm(r_rel) < self.soi_m else "sun"
+        st.integration_center = "small_body" if portable.norm(r_rel) < self.soi_m else "sun"
         st.q_i_b = Q.normalize(np.array(ini.q_i_b))
         st.omega_b = np.array(ini.omega_b_rad_s, dtype=float)
         st.sep_propellant_kg = s.spacecraft.sep.propellant_kg
@@ -374,8 +375,8 @@ class World:
         if self._thruster_cache_key is not self.cmd_thruster_forces_n:
             f = self.thrusters.forces(self.cmd_thruster_forces_n)
             net_changed = not np.array_equal(f, st.thruster_forces_n) and not np.allclose(
-                self.thrusters.force_matrix @ f,
-                self.thrusters.force_matrix @ st.thruster_forces_n,
+                portable.matvec(self.thrusters.force_matrix, f),
+                portable.matvec(self.thrusters.force_matrix, st.thruster_forces_n),
                 rtol=0.0,
                 atol=1e-12,
             )
@@ -384,7 +385,7 @@ class World:
             st.thruster_forces_n = f
             if net_changed:
                 self._set_orbit_anchor()
-            st.thruster_torque_b = self.thrusters.torque_matrix @ f
+            st.thruster_torque_b = portable.matvec(self.thrusters.torque_matrix, f)
             self._thrusters_firing = bool(f.any())
             self._thruster_cache_key = self.cmd_thruster_forces_n
 
@@ -697,7 +698,7 @@ class World:
         self._sep_power_w = self.sep.thrust_b(
             self.cmd_sep_throttle, self.cmd_sep_gimbal_rad, st.sep_propellant_kg
         )[1]
-        n = float(np.linalg.norm(thrust_b))
+        n = portable.norm(thrust_b)
         if n != self._sep_thrust_n:
             self._orbit_to(self.clock.t_s)
             self._sync_orbit()
@@ -710,8 +711,9 @@ class World:
         """Non-gravitational force on the orbit [N], inertial: SRP, and SEP and thruster thrust
         turned by the current attitude (held until the next flush)."""
         st = self.state
-        return self._srp_force_i + Q.to_matrix_kernel(st.q_i_b) @ (
-            st.sep_thrust_b + self.thrusters.force_matrix @ st.thruster_forces_n
+        return self._srp_force_i + portable.matvec(
+            Q.to_matrix_kernel(st.q_i_b),
+            st.sep_thrust_b + portable.matvec(self.thrusters.force_matrix, st.thruster_forces_n),
         )
 
     def _orbit_to(self, t_end_s: float) -> None:

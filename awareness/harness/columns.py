@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from awareness.harness.recorder import QUAT, XYZ, Column
+from sim.models import portable
 
 
 def _cn0(w) -> float:
@@ -37,7 +38,7 @@ def truth_columns(world) -> list[Column]:
         Column("v_sc_sun_i", "m/s", S("v_sc_sun_i"), 3, XYZ),
         Column("r_sc_sb_i", "m", lambda w: w.state.r_sc_sb_i, 3, XYZ, "spacecraft from small body"),
         Column("v_sc_sb_i", "m/s", lambda w: w.state.v_sc_sb_i, 3, XYZ),
-        Column("range_sb_m", "m", lambda w: float(np.linalg.norm(w.state.r_sc_sb_i))),
+        Column("range_sb_m", "m", lambda w: portable.norm(w.state.r_sc_sb_i)),
         Column(
             "center_is_small_body",
             "bool",

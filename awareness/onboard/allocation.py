@@ -44,6 +44,7 @@ from awareness.onboard.kernels import (
     desat_update_kernel,
     wheel_torques_kernel,
 )
+from sim.models import portable
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -129,7 +130,7 @@ class WheelAllocator:
         s(self, "max_speed_rad_s", _positive("max_speed_rad_s", self.max_speed_rad_s))
         s(self, "wheel_inertia_kg_m2", _positive("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2))
         s(self, "A", _ro(axes.T))
-        s(self, "A_pinv", _ro(np.linalg.pinv(axes.T)))
+        s(self, "A_pinv", _ro(portable.pinv_rows(axes.T)))
         s(self, "_axes_k", np.array(self.axes_b))
         s(self, "_pinv_k", np.array(self.A_pinv))
 
@@ -140,7 +141,7 @@ class WheelAllocator:
     def momentum_b(self, wheel_speeds_rad_s: np.ndarray) -> np.ndarray:
         """Wheel momentum relative to the body, ``h = I_w A Omega`` [N m s] (body axes)."""
         return self.wheel_inertia_kg_m2 * (
-            self.A @ _v("wheel_speeds_rad_s", wheel_speeds_rad_s, self.n)
+            portable.matvec(self.A, _v("wheel_speeds_rad_s", wheel_speeds_rad_s, self.n))
         )
 
     def allocate(
@@ -157,7 +158,7 @@ class WheelAllocator:
         else:
             w = _v("wheel_speeds_rad_s", wheel_speeds_rad_s, self.n)
             limited = (np.abs(w) >= self.max_speed_rad_s) & (w * tau > 0.0)
-        return WheelAllocation(tau, -(self.A @ tau), scale, scale < 1.0, limited)
+        return WheelAllocation(tau, -portable.matvec(self.A, tau), scale, scale < 1.0, limited)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -239,9 +240,9 @@ class ThrusterAllocator:
             scale = self.max_thrust_n / peak
             f = f * scale
         f = np.clip(f, 0.0, self.max_thrust_n)  # rounding only
-        torque = self.B @ f
+        torque = portable.matvec(self.B, f)
         return ThrusterAllocation(
-            f, torque, self.F @ f, scale, scale < 1.0, float(np.linalg.norm(torque - u))
+            f, torque, portable.matvec(self.F, f), scale, scale < 1.0, portable.norm(torque - u)
         )
 
 

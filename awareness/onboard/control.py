@@ -69,6 +69,7 @@ import numpy as np
 # cache keys a kernel on its own source file: see that module). They are unchecked (the public
 # methods here validate their inputs) and write into arrays they are handed. Re-exported here.
 from awareness.onboard.kernels import tracking_errors_kernel, tracking_torque_kernel
+from sim.models import portable
 
 
 def _mat3(name: str, x) -> np.ndarray:
@@ -118,13 +119,13 @@ def rotvec_kinematics_matrix(e: np.ndarray) -> np.ndarray:
     ``|e| <= pi``.
     """
     e = _v3("e", e)
-    a = float(math.sqrt(e @ e))
+    a = portable.norm(e)
     if a < 1e-4:
         c = 1.0 / 12.0 + a * a / 720.0
     else:
         c = 1.0 / (a * a) - (1.0 + math.cos(a)) / (2.0 * a * math.sin(a))
     ex = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
-    return np.eye(3) + 0.5 * ex + c * (ex @ ex)
+    return np.eye(3) + 0.5 * ex + c * portable.matmul(ex, ex)
 
 
 @dataclass(frozen=True)
@@ -145,7 +146,7 @@ class TrackingErrors:
     @property
     def angle_rad(self) -> float:
         """Attitude error angle |e| [rad]."""
-        return float(np.linalg.norm(self.e_rad))
+        return portable.norm(self.e_rad)
 
 
 @dataclass(frozen=True)

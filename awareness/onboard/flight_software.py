@@ -59,6 +59,7 @@ from awareness.onboard.pointing import (
 from sim.models import attitude as A
 from sim.models import comms as C
 from sim.models import environment as E
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models.constants import GM_SUN_M3_S2
 from sim.models.design import SpacecraftDesign
@@ -278,7 +279,7 @@ class FlightSoftware:
             # Sun on +y, away from the star tracker on -y (secondary axis of the triad).
             return align_attitude(self._camera_b, u_sb_i, -self._star_tracker_b, u_sun_i)
         if self.mode == Mode.RECHARGE:
-            irr = E.solar_irradiance_w_m2(float(np.linalg.norm(k.r_sc_sun_i)))
+            irr = E.solar_irradiance_w_m2(portable.norm(k.r_sc_sun_i))
             return charging_attitude(
                 self._arrays,
                 self._camera_b,
@@ -335,7 +336,7 @@ class FlightSoftware:
         if self.mode == Mode.DOWNLINK:
             bore_i = Q.rotate(k.q_i_b, self._antenna_b)
             u_e = _unit(k.r_earth_sun_i - k.r_sc_sun_i)
-            transmit = math.acos(min(1.0, float(bore_i @ u_e))) < self.half_beam_rad
+            transmit = math.acos(min(1.0, portable.dot(bore_i, u_e))) < self.half_beam_rad
         self._transmitter(k, transmit, cmds)
         u_sun_b = Q.rotate_inverse(k.q_i_b, _unit(-k.r_sc_sun_i))
         cmds.append(Command(t, "wings", best_wing_angle_rad(self._arrays, u_sun_b)))
@@ -391,7 +392,7 @@ class FlightSoftware:
         ``downlink_margin_probability`` (None when no rate closes: the link's own plan)."""
         d = self.config.design
         to_earth = k.r_earth_sun_i - k.r_sc_sun_i
-        range_m = float(np.linalg.norm(to_earth))
+        range_m = portable.norm(to_earth)
         cov = k.P_attitude[:3, :3] if k.P_attitude is not None else 1e-12  # perfect: ~0 rad
         dist = L.cn0_distribution(
             d.link,

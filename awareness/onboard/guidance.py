@@ -52,6 +52,7 @@ from awareness.onboard.kernels import (
     slew_profile_kernel,
     slew_reference_kernel,
 )
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models.frames import unit
 
@@ -67,7 +68,7 @@ def _quat(name: str, x) -> np.ndarray:
     a = np.asarray(x, dtype=float).reshape(-1)
     if a.shape != (4,) or not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be a finite quaternion [x, y, z, w], got {x!r}")
-    n = float(np.linalg.norm(a))
+    n = portable.norm(a)
     if abs(n - 1.0) > 1e-6:
         raise ValueError(f"{name} must be a unit quaternion (|q| = 1 within 1e-6), got |q| = {n}")
     return Q.normalize(a)
@@ -122,7 +123,7 @@ class EigenAxisSlew:
         w_max = _positive("max_rate_rad_s", self.max_rate_rad_s)
         a_max = _positive("max_accel_rad_s2", self.max_accel_rad_s2)
         phi = Q.to_rotvec(Q.multiply(Q.conjugate(q0), qt))  # eigen-axis times angle, [0, pi]
-        angle = float(np.linalg.norm(phi))
+        angle = portable.norm(phi)
         axis = phi / angle if angle > 0.0 else np.zeros(3)
         if angle == 0.0:
             t_acc = t_coast = peak = 0.0
@@ -242,10 +243,10 @@ def _align_attitude_scipy(p_b, p_i, s_b, s_i) -> np.ndarray:
 
     def triad(p: np.ndarray, s: np.ndarray) -> np.ndarray:
         c = np.cross(p, s)
-        t2 = c / float(np.linalg.norm(c))
+        t2 = c / portable.norm(c)
         return np.column_stack([p, t2, np.cross(p, t2)])
 
-    return Q.from_matrix(triad(p_i, s_i) @ triad(p_b, s_b).T)
+    return Q.from_matrix(portable.matmul(triad(p_i, s_i), triad(p_b, s_b).T))
 
 
 def slew_limits(
@@ -282,9 +283,10 @@ def slew_limits(
     z = 1.0 - 2.0 * k / n
     ph = math.pi * (1.0 + math.sqrt(5.0)) * k
     rxy = np.sqrt(1.0 - z * z)
-    E = np.column_stack([rxy * np.cos(ph), rxy * np.sin(ph), z])  # (n, 3) unit directions
-    pinv = np.linalg.pinv(A.T)  # (n_w, 3): tau = -pinv u for u = -A^T tau
-    worst = float(np.max(np.abs(E @ I.T @ pinv.T)))  # max over e and i of |(A^+ I e)_i|
+    E = np.column_stack([rxy * portable.cos(ph), rxy * portable.sin(ph), z])  # (n, 3) unit
+    pinv = portable.pinv_rows(A.T)  # (n_w, 3): tau = -pinv u for u = -A^T tau
+    # max over e and i of |(A^+ I e)_i|
+    worst = float(np.max(np.abs(portable.matmul(portable.matmul(E, I.T), pinv.T))))
     accel = float(torque_margin) * tau / worst
     rate = float(momentum_margin) * hmax / worst
     return rate, accel

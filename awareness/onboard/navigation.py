@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.models import portable
 from sim.models.environment import propagate_two_body
 from sim.models.lambert import lambert
 
@@ -162,7 +163,7 @@ def plan_tcm(
         r_aim = _v3("r_sb_at(t)", r_sb_at(t_arr)) + off
         v1, solver = _transfer_velocity(r_b, v_b, r_aim, tof, gm)
         dv = v1 - v_b
-        dvn = float(np.linalg.norm(dv))
+        dvn = portable.norm(dv)
         new_burn = burn_duration_s(dvn, m, f, exhaust_speed_m_s)
         converged = abs(new_burn - burn) <= 1e-3
         burn = new_burn
@@ -203,7 +204,7 @@ def _transfer_velocity(
         v1, solver = v_b + (r_aim - r_f) / tof, "shooting"
     r_f, _ = propagate_two_body(r_b, v1, tof, gm)
     miss = r_f - r_aim
-    if float(np.linalg.norm(miss)) <= tol_m:
+    if portable.norm(miss) <= tol_m:
         return v1, solver
     solver = "lambert+shooting" if solver == "lambert" else solver
     h = 1e-2  # [m/s]: displaces the end point by ~tof * h, far above its rounding (~1e-4 m)
@@ -215,13 +216,13 @@ def _transfer_velocity(
             rp, _ = propagate_two_body(r_b, v1 + dv, tof, gm)
             rm, _ = propagate_two_body(r_b, v1 - dv, tof, gm)
             jac[:, j] = (rp - rm) / (2.0 * h)
-        v1 = v1 - np.linalg.solve(jac, miss)
+        v1 = v1 - portable.solve3(jac, miss)
         r_f, _ = propagate_two_body(r_b, v1, tof, gm)
         miss = r_f - r_aim
-        if float(np.linalg.norm(miss)) <= tol_m:
+        if portable.norm(miss) <= tol_m:
             return v1, solver
     raise RuntimeError(
-        f"TCM targeting did not converge: miss {float(np.linalg.norm(miss)):.3g} m after "
+        f"TCM targeting did not converge: miss {portable.norm(miss):.3g} m after "
         "Lambert and 10 shooting iterations"
     )
 

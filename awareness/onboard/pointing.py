@@ -49,6 +49,7 @@ from awareness.onboard.guidance import align_attitude
 # software's control-step kernel that calls the same arithmetic (see that module). Unchecked:
 # best_wing_angle_rad validates. Re-exported.
 from awareness.onboard.kernels import best_wing_angle_kernel
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models.frames import unit
 from sim.models.power import SolarArrays
@@ -140,13 +141,13 @@ def _power_best_wings(arrays: SolarArrays, U: np.ndarray, H: float):
     """:func:`power_with_best_wings_w` for checked unit rows ``U`` (N, 3) and irradiance ``H``
     [W/m^2] (the callers here have checked them: the checks cost more than the arithmetic)."""
     A, B, C = _wing_parts(arrays)
-    ua, ub, uc = U @ A.T, U @ B.T, U @ C.T  # (N, J)
+    ua, ub, uc = portable.matmul(U, A.T), portable.matmul(U, B.T), portable.matmul(U, C.T)
     w = arrays.aep_m2
     wg = w * arrays.gimballed
-    sa, sb = ua @ wg, ub @ wg
-    ang = np.where(np.hypot(sa, sb) > 1e-12, np.arctan2(sb, sa), 0.0)
-    cos = np.cos(ang)[:, None] * ua + np.sin(ang)[:, None] * ub + uc
-    p = H * (np.maximum(cos, 0.0) @ w)
+    sa, sb = portable.matmul(ua, wg[:, None])[:, 0], portable.matmul(ub, wg[:, None])[:, 0]
+    ang = np.where(np.hypot(sa, sb) > 1e-12, portable.arctan2(sb, sa), 0.0)
+    cos = portable.cos(ang)[:, None] * ua + portable.sin(ang)[:, None] * ub + uc
+    p = H * portable.matmul(np.maximum(cos, 0.0), w[:, None])[:, 0]
     return p, ang
 
 
@@ -155,7 +156,7 @@ def _fibonacci_sphere(n: int) -> np.ndarray:
     z = 1.0 - 2.0 * k / n
     ph = math.pi * (1.0 + math.sqrt(5.0)) * k
     r = np.sqrt(1.0 - z * z)
-    return np.column_stack([r * np.cos(ph), r * np.sin(ph), z])
+    return np.column_stack([r * portable.cos(ph), r * portable.sin(ph), z])
 
 
 def best_sun_direction_b(
@@ -218,8 +219,8 @@ def target_pointing_attitude(
     u0_b = Q.rotate_inverse(q0, us)  # Sun in the base body axes
     rolls = np.linspace(0.0, 2.0 * math.pi, int(n_roll), endpoint=False)
     # Rolling the body by +r about bs turns body-frame vectors by -r about bs (Rodrigues).
-    c, s = np.cos(rolls)[:, None], np.sin(rolls)[:, None]
-    par = bs * float(bs @ u0_b)
+    c, s = portable.cos(rolls)[:, None], portable.sin(rolls)[:, None]
+    par = bs * portable.dot(bs, u0_b)
     (b0, b1, b2), (v0, v1, v2) = bs.tolist(), u0_b.tolist()
     bxu = np.array([b1 * v2 - b2 * v1, b2 * v0 - b0 * v2, b0 * v1 - b1 * v0])  # np.cross's
     U = c * (u0_b - par) - s * bxu[None, :] + par
@@ -303,10 +304,10 @@ def charging_attitude(
     fr = np.linspace(0.0, 1.0, int(n_candidates))
     qs = [slerp(qc, qp, f) for f in fr]
     R = np.array([Q.to_matrix(q) for q in qs])  # (N, 3, 3) R_i_b
-    U = np.einsum("nji,j->ni", R, us)  # Sun in body axes, R^T u
+    U = R[:, 0, :] * us[0] + R[:, 1, :] * us[1] + R[:, 2, :] * us[2]  # Sun in body axes, R^T u
     p, ang = power_with_best_wings_w(arrays, U / np.linalg.norm(U, axis=1)[:, None], H)
-    bore_i = R @ bs
-    err = np.arccos(np.clip(bore_i @ ut, -1.0, 1.0))
+    bore_i = R[:, :, 0] * bs[0] + R[:, :, 1] * bs[1] + R[:, :, 2] * bs[2]  # R bs
+    err = portable.arccos(np.clip(portable.matmul(bore_i, ut[:, None])[:, 0], -1.0, 1.0))
     if power_target_w is not None:
         ok = np.nonzero(p >= float(power_target_w))[0]
         k = int(ok[0]) if len(ok) else int(np.argmax(p))

@@ -60,6 +60,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from sim.models import portable
 from sim.models import quaternion as Q
 
 #: Axial inertia of one reaction wheel [kg m^2]: solid disc 1/2 m r^2 with m = 0.137 kg and
@@ -93,7 +94,7 @@ def pyramid_wheel_axes_b(
         raise ValueError(f"elevation_rad must be in (0, pi/2) so the axes span 3-D, got {e!r}")
     az = float(azimuth0_rad) + np.arange(4) * (math.pi / 2.0)
     return np.column_stack(
-        [math.cos(e) * np.cos(az), math.cos(e) * np.sin(az), np.full(4, math.sin(e))]
+        [math.cos(e) * portable.cos(az), math.cos(e) * portable.sin(az), np.full(4, math.sin(e))]
     )
 
 
@@ -144,13 +145,13 @@ def _check_inertias(name: str, values, n: int, axes_name: str) -> np.ndarray:
 def _rotor_set(
     inertia_b: np.ndarray, axes: np.ndarray, inertia: np.ndarray, what: str
 ) -> _RotorSet:
-    J = inertia_b - (axes.T * inertia) @ axes if len(inertia) else inertia_b.copy()
+    J = inertia_b - portable.matmul(axes.T * inertia, axes) if len(inertia) else inertia_b.copy()
     J = 0.5 * (J + J.T)
     if np.min(np.linalg.eigvalsh(J)) <= 0.0:
         raise ValueError(
             f"inertia_b minus the axial inertias of the {what} (J_cm) must be positive definite"
         )
-    J_inv = np.linalg.inv(J)
+    J_inv = portable.inv3(J)
     J_inv = 0.5 * (J_inv + J_inv.T)
     return _RotorSet(
         axes=_readonly(axes),

@@ -34,6 +34,7 @@ from sim.models import attitude as A
 from sim.models import comms as C
 from sim.models import environment as E
 from sim.models import gravity as G
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models import srp as S
 from sim.models.constants import G0_M_S2
@@ -87,7 +88,7 @@ def _readonly(a: Any) -> np.ndarray:
 
 def _unit(v: Any) -> np.ndarray:
     a = np.asarray(v, dtype=float)
-    return _readonly(a / np.linalg.norm(a))
+    return _readonly(a / portable.norm(a.ravel()))
 
 
 # --- geometry of actuators ---------------------------------------------------------------------
@@ -326,9 +327,10 @@ def _wing_geometry(sc: Any) -> list[tuple[Any, float, float, np.ndarray]]:
 def _plate_axes(normal_b: Any, gimbal_axis_b: Any) -> tuple[np.ndarray, np.ndarray]:
     """In-plane unit span and chord axes of a wing: chord ``= axis x n``, span ``= n x chord``
     (the gimbal axis projected into the plate, so a dihedral tilts the span with the plate)."""
-    n = np.asarray(normal_b, float) / np.linalg.norm(normal_b)
+    n = np.asarray(normal_b, float)
+    n = n / portable.norm(n)
     chord = np.cross(np.asarray(gimbal_axis_b, float), n)
-    chord /= np.linalg.norm(chord)
+    chord /= portable.norm(chord)
     return np.cross(n, chord), chord
 
 
@@ -367,7 +369,7 @@ def mass_properties(sc: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]
         )
 
     def steiner(mass: float, d: np.ndarray) -> np.ndarray:
-        return mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
+        return mass * (portable.dot(d, d) * np.eye(3) - np.outer(d, d))
 
     inertia = G.cuboid_inertia_b(m_bus, np.array(sc.body_dims_m)) + steiner(m_bus, bus_mc)
     for a, chord, span, c in wings:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim.models import portable
 from sim.models.constants import (
     AU_M,
     C_M_S,
@@ -184,7 +185,9 @@ class KeplerElements:
         p_ecl, q_ecl = np.array(p), np.array(q)
         r_ecl = r_perifocal[0] * p_ecl + r_perifocal[1] * q_ecl
         v_ecl = v_perifocal[0] * p_ecl + v_perifocal[1] * q_ecl
-        return elements_from_state(R_EQ_ECL @ r_ecl, R_EQ_ECL @ v_ecl, gm, epoch_s)
+        return elements_from_state(
+            portable.matvec(R_EQ_ECL, r_ecl), portable.matvec(R_EQ_ECL, v_ecl), gm, epoch_s
+        )
 
 
 def _perifocal_state(
@@ -231,18 +234,18 @@ def elements_from_state(
     gm = _require_positive("gm", gm)
     if not math.isfinite(float(epoch_s)):
         raise ValueError(f"epoch_s must be finite, got {epoch_s!r}")
-    rn = float(np.linalg.norm(r))
+    rn = portable.norm(r)
     if rn == 0.0:
         raise ValueError("r_i must be non-zero")
     h = np.cross(r, v)
-    hn = float(np.linalg.norm(h))
-    if hn <= 1e-12 * rn * float(np.linalg.norm(v)) or hn == 0.0:
+    hn = portable.norm(h)
+    if hn <= 1e-12 * rn * portable.norm(v) or hn == 0.0:
         raise ValueError("r_i and v_i are parallel (rectilinear orbit): elements undefined")
     w = h / hn
-    v2 = float(v @ v)
-    rv = float(r @ v)
+    v2 = portable.dot(v, v)
+    rv = portable.dot(r, v)
     e_vec = ((v2 - gm / rn) * r - rv * v) / gm
-    e = float(np.linalg.norm(e_vec))
+    e = portable.norm(e_vec)
     inv_a = 2.0 / rn - v2 / gm
     if abs(inv_a) * rn < 1e-12:
         raise ValueError("state is parabolic (e == 1): a is infinite; elements undefined")
@@ -259,7 +262,7 @@ def elements_from_state(
 
     def angle_about_w(a_vec: np.ndarray, b_vec: np.ndarray) -> float:
         """Angle from a_vec to b_vec about w (in the direction of motion)."""
-        return math.atan2(float(w @ np.cross(a_vec, b_vec)), float(a_vec @ b_vec))
+        return math.atan2(portable.dot(w, np.cross(a_vec, b_vec)), portable.dot(a_vec, b_vec))
 
     if e < _E_CIRCULAR:
         argp = 0.0
@@ -323,14 +326,14 @@ def propagate_two_body(
     dt = float(dt_s)
     if not math.isfinite(dt):
         raise ValueError(f"dt_s must be finite, got {dt_s!r}")
-    r0n = math.sqrt(float(r0 @ r0))
+    r0n = portable.norm(r0)
     if r0n == 0.0:
         raise ValueError("r0_i must be non-zero")
     if dt == 0.0:
         return r0.copy(), v0.copy()
     sqmu = math.sqrt(gm)
-    v02 = float(v0 @ v0)
-    rv0 = float(r0 @ v0)
+    v02 = portable.dot(v0, v0)
+    rv0 = portable.dot(r0, v0)
     sigma0 = rv0 / sqmu
     alpha = 2.0 / r0n - v02 / gm  # 1/a
 
@@ -352,7 +355,7 @@ def propagate_two_body(
             chi = sqmu * dt / r0n
     else:  # near-parabola: Barker's solution
         h = np.cross(r0, v0)
-        p = float(h @ h) / gm
+        p = portable.dot(h, h) / gm
         if p > 0.0:
             s = 0.5 * math.atan2(1.0, 3.0 * math.sqrt(gm / p**3) * dt)  # 1/2 acot(...)
             wv = math.atan(math.copysign(abs(math.tan(s)) ** (1.0 / 3.0), math.tan(s)))

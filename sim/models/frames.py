@@ -26,13 +26,16 @@ Time is TDB seconds since J2000.0 (``t_s``); one :class:`sim.clock.Clock` drives
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from sim.models import portable
 from sim.models.constants import OBLIQUITY_J2000_RAD
 
 #: Rotation from ecliptic-J2000 components to equatorial-J2000 (ICRF) components: a rotation by
 #: the obliquity about the x axis (Vallado 2013, eq. 3-52 with epsilon = 23.439 deg).
-_c, _s = np.cos(OBLIQUITY_J2000_RAD), np.sin(OBLIQUITY_J2000_RAD)
+_c, _s = math.cos(OBLIQUITY_J2000_RAD), math.sin(OBLIQUITY_J2000_RAD)
 R_EQ_ECL: np.ndarray = np.array([[1.0, 0.0, 0.0], [0.0, _c, -_s], [0.0, _s, _c]])
 R_EQ_ECL.setflags(write=False)
 
@@ -40,8 +43,8 @@ R_EQ_ECL.setflags(write=False)
 def unit(v: np.ndarray) -> np.ndarray:
     """Unit vector along ``v``; raises ValueError on a zero vector rather than returning NaN."""
     v = np.asarray(v, dtype=float)
-    n = float(np.linalg.norm(v))
-    if not np.isfinite(n) or n == 0.0:
+    n = portable.norm(v.ravel())
+    if not math.isfinite(n) or n == 0.0:
         raise ValueError(f"cannot normalise vector {v!r}: zero or non-finite norm")
     return v / n
 

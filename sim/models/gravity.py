@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from sim.models import portable
 from sim.models.frames import as_rotation, position_rotation_pairs
 from sim.models.summation import two_sum
 
@@ -102,8 +103,8 @@ def _body_position(r_sc_body_i: np.ndarray, R_i_b: np.ndarray) -> np.ndarray:
     R = np.asarray(R_i_b, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"R_i_b must have shape (3, 3), got {R.shape}")
-    p = R.T @ np.asarray(r_sc_body_i, dtype=float)
-    if not math.isfinite(float(p.dot(p))):
+    p = portable.matTvec(R, np.asarray(r_sc_body_i, dtype=float))
+    if not math.isfinite(portable.dot(p, p)):
         raise ValueError("R_i_b must be finite")
     return p
 
@@ -300,7 +301,7 @@ class MassCells:
         object.__setattr__(
             self, "moment_sum_kg_m", _readonly([math.fsum(mc[:, j].tolist()) for j in range(3)])
         )
-        object.__setattr__(self, "radii2_m2", _readonly(np.einsum("ij,ij->i", c, c)))
+        object.__setattr__(self, "radii2_m2", _readonly(portable.rowdot(c, c)))
 
     def __len__(self) -> int:
         return int(self.masses_kg.size)
@@ -319,7 +320,12 @@ class MassCells:
 
         About the centre of mass when the positions are from it (as they should be).
         """
-        J2 = self.positions_b.T @ self.moments_kg_m  # second moment sum m c c^T
+        # The second moment sum m c c^T, each entry an exactly rounded sum (math.fsum): the same
+        # on every CPU and in any order of the cells (BLAS's order depends on the CPU).
+        c, mc = self.positions_b, self.moments_kg_m
+        J2 = np.array(
+            [[math.fsum((c[:, i] * mc[:, j]).tolist()) for j in range(3)] for i in range(3)]
+        )
         J2 = 0.5 * (J2 + J2.T)
         return np.trace(J2) * np.eye(3) - J2
 
@@ -401,7 +407,7 @@ def plate_mass_cells(
     axes = []
     for name, v in (("span_axis_b", span_axis_b), ("chord_axis_b", chord_axis_b)):
         a = _vec3(v, name)
-        n = float(np.linalg.norm(a))
+        n = portable.norm(a)
         if n == 0.0:
             raise ValueError(f"{name} must be non-zero, got {v!r}")
         axes.append(a / n)
@@ -579,7 +585,7 @@ def gravity_gradient_torque_analytic(
     if J.shape != (3, 3):
         raise ValueError(f"inertia_b must have shape (3, 3), got {J.shape}")
     px, py, pz = p.tolist()
-    jx, jy, jz = (J @ p).tolist()
+    jx, jy, jz = portable.matvec(J, p).tolist()
     if not math.isfinite(jx * jx + jy * jy + jz * jz):  # cheaper than testing all 9 entries
         raise ValueError(f"inertia_b must be finite, got {inertia_b!r}")
     p2 = px * px + py * py + pz * pz

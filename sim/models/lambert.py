@@ -35,6 +35,8 @@ import math
 import numpy as np
 from scipy.special import hyp2f1
 
+from sim.models import portable
+
 _HOUSEHOLDER_TOL = 1e-13
 #: Residual |T(x) - T*| / T* below which a step that no longer shrinks means "converged, in
 #: rounding noise" (T(x) is accurate to a few ulps, so this is a wide safety margin).
@@ -270,21 +272,21 @@ def lambert_izzo(
         raise ValueError(f"gm must be finite and > 0, got {gm!r}")
     if int(max_revs) != max_revs or max_revs < 0:
         raise ValueError(f"max_revs must be an integer >= 0, got {max_revs!r}")
-    r1n = float(np.linalg.norm(r1))
-    r2n = float(np.linalg.norm(r2))
+    r1n = portable.norm(r1)
+    r2n = portable.norm(r2)
     if r1n == 0.0:
         raise ValueError("r1_i must be non-zero")
     if r2n == 0.0:
         raise ValueError("r2_i must be non-zero")
     h = np.cross(r1, r2)
-    hn = float(np.linalg.norm(h))
+    hn = portable.norm(h)
     if hn <= 1e-10 * r1n * r2n:
         raise ValueError(
             "r1_i and r2_i are collinear (transfer angle 0 or 180 deg): the transfer plane is "
             "not unique"
         )
 
-    c = float(np.linalg.norm(r2 - r1))
+    c = portable.norm(r2 - r1)
     s = 0.5 * (r1n + r2n + c)
     ir1 = r1 / r1n
     ir2 = r2 / r2n

@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models.constants import C_M_S
 
@@ -47,14 +48,14 @@ def _vec(name: str, x, n: int) -> np.ndarray:
 
 def _unit_vec(name: str, x) -> np.ndarray:
     a = _vec(name, x, 3)
-    n = math.sqrt(float(a @ a))
+    n = portable.norm(a)
     if abs(n - 1.0) > _UNIT_TOL:
         raise ValueError(f"{name} must be a unit vector (|norm - 1| <= 1e-6), norm is {n}")
     return a
 
 
 def _norm_nonzero(name: str, d: np.ndarray) -> float:
-    n = math.sqrt(float(d @ d))
+    n = portable.norm(d)
     if n == 0.0:
         raise ValueError(f"{name} is zero: the two positions coincide")
     return n
@@ -93,7 +94,7 @@ def sun_in_exclusion_cone(
     u = _unit_vec("u_sun_b", u_sun_b)
     b = _unit_vec("boresight_b", boresight_b)
     a = _half_angle("half_angle_rad", half_angle_rad)
-    return bool(float(u @ b) >= math.cos(a) - _CONE_EPS)
+    return bool(portable.dot(u, b) >= math.cos(a) - _CONE_EPS)
 
 
 def gyro_rate(omega_b: np.ndarray, bias_b: np.ndarray) -> np.ndarray:
@@ -116,7 +117,7 @@ def sun_sensor_cosine(
     u = _unit_vec("u_sun_b", u_sun_b)
     n = _unit_vec("normal_b", normal_b)
     fov = _half_angle("fov_half_angle_rad", fov_half_angle_rad, math.pi / 2.0)
-    c = float(u @ n)
+    c = portable.dot(u, n)
     return c if c >= math.cos(fov) - _CONE_EPS else 0.0
 
 
@@ -124,14 +125,14 @@ def _normals(normals_b) -> np.ndarray:
     N = np.asarray(normals_b, dtype=float)
     if N.ndim != 2 or N.shape[1] != 3:
         raise ValueError(f"normals_b must have shape (k, 3), got {N.shape}")
-    if not np.all(np.abs(np.einsum("ij,ij->i", N, N) - 1.0) <= 2.0 * _UNIT_TOL):
+    if not np.all(np.abs(portable.rowdot(N, N) - 1.0) <= 2.0 * _UNIT_TOL):
         raise ValueError("normals_b rows must be finite unit vectors")
     return N
 
 
 def _lit(N: np.ndarray, u: np.ndarray, fov_half_angle_rad: float) -> tuple[np.ndarray, np.ndarray]:
     fov = _half_angle("fov_half_angle_rad", fov_half_angle_rad, math.pi / 2.0)
-    c = N @ u
+    c = portable.matvec(N, u)
     return c, c >= math.cos(fov) - _CONE_EPS
 
 
@@ -177,7 +178,7 @@ def sun_vector_b(q_i_b: np.ndarray, r_sc_sun_i: np.ndarray) -> np.ndarray:
     """
     r = _vec("r_sc_sun_i", r_sc_sun_i, 3)
     n = _norm_nonzero("r_sc_sun_i", r)
-    return Q.to_matrix(_vec("q_i_b", q_i_b, 4)).T @ (r * (-1.0 / n))
+    return portable.matTvec(Q.to_matrix(_vec("q_i_b", q_i_b, 4)), r * (-1.0 / n))
 
 
 def wheel_speed(wheel_speeds_rad_s: np.ndarray) -> np.ndarray:
@@ -235,7 +236,7 @@ def _leg_rate(r_R, v_R, r_T, v_T) -> float:
     """d(rho)/d(t_R) of one light-time leg: ``n.(v_R - v_T) / (1 - n.v_T / c)``."""
     d = r_R - r_T
     n = d / _norm_nonzero("leg", d)
-    return float(n @ (v_R - v_T)) / (1.0 - float(n @ v_T) / C_M_S)
+    return portable.dot(n, v_R - v_T) / (1.0 - portable.dot(n, v_T) / C_M_S)
 
 
 def two_way_range_and_rate(
@@ -297,8 +298,8 @@ def range_and_rate_rows(
     """:func:`range_and_rate` of N states at once, unchecked (the kernel behind it, for sigma
     points): ``r_sc_i``, ``v_sc_i`` (N, 3), the station's (3,) -> (N, 2) [m, m/s]."""
     d = r_sc_i - r_gs_i
-    rho = np.sqrt(np.einsum("ij,ij->i", d, d))
-    return np.column_stack((rho, np.einsum("ij,ij->i", d, v_sc_i - v_gs_i) / rho))
+    rho = np.sqrt(portable.rowdot(d, d))
+    return np.column_stack((rho, portable.rowdot(d, v_sc_i - v_gs_i) / rho))
 
 
 def range_and_rate_jacobian(
@@ -313,7 +314,7 @@ def range_and_rate_jacobian(
     dv = _vec("v_sc_i", v_sc_i, 3) - _vec("v_gs_i", v_gs_i, 3)
     rho = _norm_nonzero("r_sc_i - r_gs_i", d)
     u = d / rho
-    rho_dot = float(u @ dv)
+    rho_dot = portable.dot(u, dv)
     H = np.zeros((2, 6))
     H[0, :3] = u
     H[1, :3] = (dv - rho_dot * u) / rho
@@ -327,7 +328,7 @@ def range_and_rate_jacobian(
 def _R_cam_i(q_i_b: np.ndarray, q_b_cam: np.ndarray | None) -> np.ndarray:
     R_i_cam = Q.to_matrix(_vec("q_i_b", q_i_b, 4))
     if q_b_cam is not None:
-        R_i_cam = R_i_cam @ Q.to_matrix(_vec("q_b_cam", q_b_cam, 4))
+        R_i_cam = portable.matmul(R_i_cam, Q.to_matrix(_vec("q_b_cam", q_b_cam, 4)))
     return R_i_cam.T
 
 
@@ -352,7 +353,7 @@ def line_of_sight_rows(
     points): ``r_sc_i``, ``r_target_i`` (N, 3), ``R_i_cam`` (3, 3) the camera-to-inertial matrix
     -> (N, 3) unit lines of sight in camera axes (rows ``d/|d| @ R_i_cam``)."""
     d = r_target_i - r_sc_i
-    return (d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]) @ R_i_cam
+    return portable.matmul(d / np.sqrt(portable.rowdot(d, d))[:, None], R_i_cam)
 
 
 def line_of_sight_jacobian_position(
@@ -367,7 +368,7 @@ def line_of_sight_jacobian_position(
     d = _vec("r_target_i", r_target_i, 3) - _vec("r_sc_i", r_sc_i, 3)
     n = _norm_nonzero("r_target_i - r_sc_i", d)
     u = d / n
-    return _R_cam_i(q_i_b, q_b_cam) @ ((np.outer(u, u) - np.eye(3)) / n)
+    return portable.matmul(_R_cam_i(q_i_b, q_b_cam), (np.outer(u, u) - np.eye(3)) / n)
 
 
 def in_camera_fov(los_cam: np.ndarray, boresight_cam: np.ndarray, half_angle_rad: float) -> bool:
@@ -375,7 +376,7 @@ def in_camera_fov(los_cam: np.ndarray, boresight_cam: np.ndarray, half_angle_rad
     u = _unit_vec("los_cam", los_cam)
     b = _unit_vec("boresight_cam", boresight_cam)
     a = _half_angle("half_angle_rad", half_angle_rad)
-    return bool(float(u @ b) >= math.cos(a) - _CONE_EPS)
+    return bool(portable.dot(u, b) >= math.cos(a) - _CONE_EPS)
 
 
 __all__ = [

@@ -49,6 +49,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.special import wrightomega
 
+from sim.models import portable
 from sim.models.constants import (
     BOLTZMANN_J_K,
     JULIAN_YEAR_S,
@@ -155,7 +156,7 @@ def _unit3(name: str, v: Sequence[float]) -> tuple[float, float, float]:
     a = np.asarray(v, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be a finite 3-vector, got {v!r}")
-    if abs(float(np.linalg.norm(a)) - 1.0) > _UNIT_TOL:
+    if abs(portable.norm(a.ravel()) - 1.0) > _UNIT_TOL:
         raise ValueError(f"{name} must be a unit vector (|n| = 1 within {_UNIT_TOL}), got {v!r}")
     return (float(a[0]), float(a[1]), float(a[2]))
 
@@ -316,7 +317,7 @@ def wing_normal_b(base_normal_b: np.ndarray, axis_b: np.ndarray, angle_rad: floa
     n = np.asarray(base_normal_b, dtype=float)
     k = np.asarray(axis_b, dtype=float)
     c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return n * c + np.cross(k, n) * s + k * (float(k @ n) * (1.0 - c))
+    return n * c + np.cross(k, n) * s + k * (portable.dot(k, n) * (1.0 - c))
 
 
 #: Gimbal (shaft) axis of both wings, body components: the wings extend along +/- y.
@@ -363,10 +364,10 @@ def _as_arrays(arrays: SolarArrays | SolarArray | Sequence[SolarArray]) -> Solar
 def sun_unit_b(r_sc_sun_i: np.ndarray, R_i_b: np.ndarray) -> tuple[np.ndarray, float]:
     """Unit vector from the spacecraft to the Sun in body axes, and the Sun distance [m]."""
     r = np.asarray(r_sc_sun_i, dtype=float)
-    d = float(math.sqrt(float(r @ r)))
+    d = portable.norm(r)
     if not math.isfinite(d) or d == 0.0:
         raise ValueError(f"r_sc_sun_i must be finite and non-zero, got {r_sc_sun_i!r}")
-    return np.asarray(R_i_b).T @ (-r / d), d
+    return portable.matTvec(np.asarray(R_i_b, dtype=float), -r / d), d
 
 
 def incidence_cos(r_sc_sun_i: np.ndarray, R_i_b: np.ndarray, normal_b: np.ndarray) -> float:
@@ -380,11 +381,11 @@ def incidence_cos(r_sc_sun_i: np.ndarray, R_i_b: np.ndarray, normal_b: np.ndarra
     (a few metres against ~1e11 m: relative error < 1e-10 in the angle).
     """
     r = np.asarray(r_sc_sun_i, dtype=float)
-    d = float(math.sqrt(float(r @ r)))
+    d = portable.norm(r)
     if not math.isfinite(d) or d == 0.0:
         raise ValueError(f"r_sc_sun_i must be finite and non-zero, got {r_sc_sun_i!r}")
-    n_i = np.asarray(R_i_b, dtype=float) @ np.asarray(normal_b, dtype=float)
-    c = float(-(r @ n_i) / d)
+    n_i = portable.matvec(np.asarray(R_i_b, dtype=float), np.asarray(normal_b, dtype=float))
+    c = -portable.dot(r, n_i) / d
     return c if c > 0.0 else 0.0
 
 
@@ -392,7 +393,7 @@ def _check_u(u_sun_b: np.ndarray) -> np.ndarray:
     u = np.asarray(u_sun_b, dtype=float)
     if u.shape != (3,):
         raise ValueError(f"u_sun_b must be a 3-vector, got shape {u.shape}")
-    nn = float(u @ u)
+    nn = portable.dot(u, u)
     if not abs(nn - 1.0) <= 2e-6:  # also rejects NaN
         raise ValueError(f"u_sun_b must be a unit vector, got |u|^2 = {nn!r}")
     return u
@@ -442,7 +443,7 @@ def array_power_lf_jac_u_b(
     u = _check_u(u_sun_b)
     h = _non_negative("irradiance_w_m2", irradiance_w_m2)
     n = arrays.normals_b if normals_b is None else np.asarray(normals_b, dtype=float)
-    lit = (n @ u) > 0.0
+    lit = portable.matvec(n, u) > 0.0
     return (h * arrays.aep_m2 * lit)[:, None] * n
 
 
@@ -987,7 +988,7 @@ def _loads_w(loads_on: np.ndarray, ratings_w: np.ndarray) -> float:
     r = np.asarray(ratings_w, dtype=float)
     if on.shape != r.shape or on.ndim != 1:
         raise ValueError(f"loads_on {on.shape} and ratings_w {r.shape} must be 1-D, same shape")
-    return float(r @ on)
+    return portable.dot(r, on.astype(float))
 
 
 def net_power_lf_w(p_solar_w: float, loads_on: np.ndarray, ratings_w: np.ndarray) -> float:

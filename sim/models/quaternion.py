@@ -33,6 +33,7 @@ import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from sim.models import portable
 from sim.models.frames import skew
 
 IDENTITY: np.ndarray = np.array([0.0, 0.0, 0.0, 1.0])
@@ -145,12 +146,12 @@ def from_matrix(R_i_b: np.ndarray) -> np.ndarray:
 
 def rotate(q_i_b: np.ndarray, v_b: np.ndarray) -> np.ndarray:
     """Body components to inertial components: ``v_i = R_i_b v_b``."""
-    return to_matrix(q_i_b) @ v_b
+    return portable.matvec(to_matrix(q_i_b), np.asarray(v_b, dtype=float))
 
 
 def rotate_inverse(q_i_b: np.ndarray, v_i: np.ndarray) -> np.ndarray:
     """Inertial components to body components: ``v_b = R_i_b^T v_i``."""
-    return to_matrix(q_i_b).T @ v_i
+    return portable.matTvec(to_matrix(q_i_b), np.asarray(v_i, dtype=float))
 
 
 def omega_matrix(omega_b: np.ndarray) -> np.ndarray:
@@ -244,10 +245,10 @@ def perturb_rows_kernel(q_rows: np.ndarray, phi_rows: np.ndarray, out: np.ndarra
 def to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector (axis times angle in [0, pi]) of a quaternion (logarithmic map)."""
     q = normalize(q)
-    sin_half = float(np.sqrt(q[:3] @ q[:3]))
+    sin_half = portable.norm(q[:3])
     if sin_half < 1e-12:
         return 2.0 * q[:3]
-    angle = 2.0 * np.arctan2(sin_half, q[3])
+    angle = 2.0 * math.atan2(sin_half, float(q[3]))
     return q[:3] * (angle / sin_half)
 
 
@@ -274,7 +275,7 @@ def angle_between(p: np.ndarray, q: np.ndarray) -> float:
     equal attitudes, where ``2 acos(|p . q|)`` loses half the digits.
     """
     d = multiply(conjugate(normalize(p)), normalize(q))
-    return 2.0 * math.atan2(math.sqrt(float(d[:3] @ d[:3])), abs(float(d[3])))
+    return 2.0 * math.atan2(portable.norm(d[:3]), abs(float(d[3])))
 
 
 # --- the only conversions to other libraries -----------------------------------------------

@@ -36,6 +36,7 @@ from numbers import Real
 import numba
 import numpy as np
 
+from sim.models import portable
 from sim.models.environment import srp_pressure_n_m2
 from sim.models.frames import as_rotation, position_rotation_pairs
 from sim.models.summation import two_sum
@@ -102,10 +103,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def _norm(v: np.ndarray) -> float:
-    """``|v|`` of a float (3,) array with the arithmetic of ``np.linalg.norm`` (``sqrt(v . v)`` of
-    the raveled vector), so bit for bit the same, at a quarter of its cost."""
-    v = v.ravel(order="K")
-    return math.sqrt(float(v.dot(v)))
+    """``|v|`` of a float (3,) array (sim.models.portable: the same bits on every CPU)."""
+    return portable.norm(v.ravel())
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:

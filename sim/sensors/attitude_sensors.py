@@ -14,6 +14,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from sim.models import portable
 from sim.models import quaternion as Q
 from sim.models.design import SUN_SENSOR_NORMALS_B
 from sim.sensors.base import Sensor, qexp, qmul, qnormalize, qrotate_matrix
@@ -293,7 +294,7 @@ class SunSensor(Sensor):
         )
         self.config = config
         n = np.array(normal_b, dtype=float)
-        self.normal_b = n / np.linalg.norm(n)
+        self.normal_b = n / portable.norm(n)
         self._normal = tuple(self.normal_b.tolist())
         self._cos_fov = math.cos(math.radians(config.fov_half_angle_deg))
         self._sigma = sig

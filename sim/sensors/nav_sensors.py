@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from sim.models import measurements as H
+from sim.models import portable
 from sim.models.constants import GM_SUN_M3_S2
 from sim.sensors.base import Sensor, qexp, qnormalize, qrotate_matrix
 from sim.sensors.config import NavCameraConfig, RadiometricConfig
@@ -26,10 +27,10 @@ def _sun_accel_jerk(r: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
     ``j = -mu (v/|r|^3 - 3 r (r.v)/|r|^5)`` (differentiate ``a`` along the motion).
     """
-    rn2 = float(r @ r)
+    rn2 = portable.dot(r, r)
     rn = math.sqrt(rn2)
     k = -GM_SUN_M3_S2 / (rn2 * rn)
-    return r * k, (v - r * (3.0 * float(r @ v) / rn2)) * k
+    return r * k, (v - r * (3.0 * portable.dot(r, v) / rn2)) * k
 
 
 def _taylor(r: np.ndarray, v: np.ndarray, t0: float, a_extra: np.ndarray | None = None):
@@ -60,7 +61,9 @@ def _thrust_accel_i(state: Any) -> np.ndarray | None:
     f_b = getattr(state, "sep_thrust_b", None)
     if f_b is None or not np.any(f_b):
         return None
-    return qrotate_matrix(state.q_i_b) @ np.asarray(f_b, dtype=float) / float(state.mass_kg)
+    return portable.matvec(qrotate_matrix(state.q_i_b), np.asarray(f_b, dtype=float)) / float(
+        state.mass_kg
+    )
 
 
 class Radiometric(Sensor):
@@ -155,25 +158,25 @@ class NavCamera(Sensor):
     def truth(self, state: Any) -> np.ndarray:
         """Noise-free unit line of sight, camera axes (whether in view or not)."""
         d = np.asarray(state.r_sb_sun_i, dtype=float) - np.asarray(state.r_sc_sun_i, dtype=float)
-        n = math.sqrt(float(d @ d))
+        n = portable.norm(d)
         if n == 0.0:
             raise ValueError(f"{self.name}: spacecraft and small body positions coincide")
-        R_i_cam = qrotate_matrix(state.q_i_b) @ self._R_b_cam
-        return R_i_cam.T @ (d / n)
+        R_i_cam = portable.matmul(qrotate_matrix(state.q_i_b), self._R_b_cam)
+        return portable.matTvec(R_i_cam, d / n)
 
     def _truth(self, state: Any, t_s: float, gap: int, normals: np.ndarray, ns: float):
         u = self.truth(state)
         if u[2] < self._cos_fov - 1e-12:
             return None
-        sun_cam = self._R_b_cam.T @ np.asarray(state.u_sun_b, dtype=float)
+        sun_cam = portable.matTvec(self._R_b_cam, np.asarray(state.u_sun_b, dtype=float))
         if sun_cam[2] >= self._cos_fov - 1e-12:
             return None
         self._u_true = u
         return np.zeros(3), (ns * self._sigma) * normals, True
 
     def _output(self, x: np.ndarray) -> np.ndarray:
-        u = qrotate_matrix(qexp(x)) @ self._u_true
-        return u / math.sqrt(float(u @ u))
+        u = portable.matvec(qrotate_matrix(qexp(x)), self._u_true)
+        return u / portable.norm(u)
 
     def _cov_of(self, value: np.ndarray) -> np.ndarray:
         uu = np.outer(value, value)

@@ -118,7 +118,8 @@ METHODS: tuple[str, ...] = ("linear", "unscented", "monte_carlo")
 #: points (0.008 sigma apart: resolves the FER waterfall, ~0.12 dB wide for the turbo code, for
 #: any C/N0 sigma up to ~10 dB). Trapezoid weights of the normal density, normalised.
 _Z = np.linspace(-8.0, 8.0, 2001)
-_WZ = stats.norm.pdf(_Z) / stats.norm.pdf(_Z).sum()
+_WZ = np.array([math.exp(-0.5 * z * z) for z in _Z.tolist()])  # libm: sim.models.portable
+_WZ /= _WZ.sum()
 
 #: Rate grid of :func:`plan_downlink_rate` when no candidates are given: 0.1 dB steps.
 _RATE_STEP_DB = 0.1

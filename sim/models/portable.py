@@ -1,0 +1,198 @@
+"""Arithmetic whose result is the same on every CPU: small linear algebra in a stated order of
+operations, and the transcendental functions of one library, for the truth path and the flight
+software (the convention is stated here, once; ``tests/test_portable.py`` holds it).
+
+Why not numpy's ``@``, ``np.dot``, the vector ``np.linalg.norm``, ``np.linalg.inv`` or
+``np.sin`` on an array:
+
+- ``@``, ``np.dot`` and ``np.linalg.norm`` of a vector call BLAS, ``np.linalg.inv`` LAPACK:
+  OpenBLAS in numpy's and scipy's wheels, built with ``DYNAMIC_ARCH``, which picks its kernels
+  by the CPU when it loads (Haswell, SkylakeX, Zen, ...). The kernels differ in their use of
+  fused multiply-adds and in the order of their partial sums, so one product differs in its last
+  bits from one CPU to another. Measured on this project's default scenario: forcing the
+  Sandybridge kernels (``OPENBLAS_CORETYPE=Sandybridge``) instead of the default moved a 2 h
+  closed-loop record by 2.6 mm in range and 7e-6 rad/s in wheel speed (80 columns of 115).
+- numpy dispatches its float64 ``sin``, ``cos``, ``exp``, ``log``, ``tanh`` by CPU feature level
+  (X86_V3: AVX2 and FMA; X86_V4: AVX-512), and ``arctan2``, ``power``, ``arcsin``, ``tan``,
+  ``sinh``, ... to an AVX-512 implementation where the CPU has it
+  (``numpy.lib.introspect.opt_func_info``); the implementations differ by an ulp.
+
+Here instead: Python floats (IEEE-754 double operations, each rounded once, never contracted into
+a fused multiply-add) or numpy's element-wise multiply and add (each element one IEEE operation,
+whatever the vector width), summed in index order; transcendental functions from Python's
+``math`` module, which is the C library's libm, the one numba's compiled kernels call too (numba
+lowers ``math.sin`` to libm's ``sin`` unless Intel's SVML is installed: ``sim.platform`` records
+whether it is). What remains machine-dependent is libm itself: glibc's ``sin``, ``exp``, ``pow``
+are not correctly rounded, and its x86-64 build picks an FMA variant on CPUs that have FMA, so a
+CPU without FMA (before 2013) or another C library may differ by an ulp.
+
+Costs: on 3-vectors these are as fast as numpy's calls or faster (``dot`` of two 3-vectors about
+0.4 us against 1.1 us for ``float(a @ b)``); :func:`matmul` is vectorised over its outer
+dimensions, for the flight software's (N, 3) x (3, J) products.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``sum_k a_k b_k`` of two 1-D arrays, summed in index order."""
+    s = 0.0
+    for x, y in zip(a.tolist(), b.tolist(), strict=True):
+        s += x * y
+    return s
+
+
+def norm(a: np.ndarray) -> float:
+    """Euclidean norm ``sqrt(a . a)`` of a 1-D array (:func:`dot` order)."""
+    s = 0.0
+    for x in a.tolist():
+        s += x * x
+    return math.sqrt(s)
+
+
+def norm3(x: float, y: float, z: float) -> float:
+    """``sqrt(x x + y y + z z)`` of three floats."""
+    return math.sqrt(x * x + y * y + z * z)
+
+
+def rowdot(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Row-wise dot products ``sum_j A[:, j] B[:, j]`` of two (N, k) arrays, in ``j`` order
+    (element-wise: vectorised over the rows)."""
+    out = A[:, 0] * B[:, 0]
+    for j in range(1, A.shape[1]):
+        out = out + A[:, j] * B[:, j]
+    return out
+
+
+def matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M v`` for a 2-D ``M`` (n, k) and a 1-D ``v`` (k,): each row by :func:`dot`'s order."""
+    vs = v.tolist()
+    out = []
+    for row in M.tolist():
+        s = 0.0
+        for x, y in zip(row, vs, strict=True):
+            s += x * y
+        out.append(s)
+    return np.array(out)
+
+
+def matTvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M^T v`` for a 2-D ``M`` (k, n) and a 1-D ``v`` (k,), without forming ``M^T``."""
+    return matmul(v[None, :], M)[0]
+
+
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A B`` for 2-D ``A`` (m, k) and ``B`` (k, n): ``sum_j A[:, j] B[j, :]`` accumulated in
+    ``j`` order, element-wise (vectorised over m and n, so fast for tall or wide operands)."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    if A.ndim != 2 or B.ndim != 2 or A.shape[1] != B.shape[0]:
+        raise ValueError(f"matmul: shapes {A.shape} and {B.shape} do not multiply")
+    out = A[:, 0:1] * B[0:1, :]
+    for j in range(1, A.shape[1]):
+        out += A[:, j : j + 1] * B[j : j + 1, :]
+    return out
+
+
+def inv3(M: np.ndarray) -> np.ndarray:
+    """Inverse of a 3x3 matrix by its adjugate over the determinant (cofactor expansion along
+    the first row); raises ValueError if it is singular or not finite."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(M, dtype=float).tolist()
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    if det == 0.0 or not math.isfinite(det):
+        raise ValueError(f"matrix is singular or not finite (det = {det!r})")
+    return np.array(
+        [
+            [A / det, (c * h - b * i) / det, (b * f - c * e) / det],
+            [B / det, (a * i - c * g) / det, (c * d - a * f) / det],
+            [C / det, (b * g - a * h) / det, (a * e - b * d) / det],
+        ]
+    )
+
+
+def solve3(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``x`` with ``M x = b`` for a 3x3 ``M``: Gaussian elimination with partial pivoting (the
+    first row of largest magnitude in each column); raises ValueError if ``M`` is singular."""
+    rows = [
+        [*r, y]
+        for r, y in zip(np.asarray(M, float).tolist(), np.asarray(b, float).tolist(), strict=True)
+    ]
+    for k in range(3):
+        p = max(range(k, 3), key=lambda i: abs(rows[i][k]))
+        if rows[p][k] == 0.0 or not math.isfinite(rows[p][k]):
+            raise ValueError("matrix is singular or not finite")
+        rows[k], rows[p] = rows[p], rows[k]
+        for i in range(k + 1, 3):
+            f = rows[i][k] / rows[k][k]
+            for j in range(k, 4):
+                rows[i][j] -= f * rows[k][j]
+    x = [0.0, 0.0, 0.0]
+    for i in (2, 1, 0):
+        s = rows[i][3]
+        for j in range(i + 1, 3):
+            s -= rows[i][j] * x[j]
+        x[i] = s / rows[i][i]
+    return np.array(x)
+
+
+def pinv_rows(A: np.ndarray) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse ``A^T (A A^T)^-1`` of a (3, n) matrix of full row rank
+    (a wheel or thruster geometry); raises ValueError if ``A A^T`` is singular."""
+    A = np.asarray(A, dtype=float)
+    if A.ndim != 2 or A.shape[0] != 3:
+        raise ValueError(f"pinv_rows: A must have shape (3, n), got {A.shape}")
+    return matmul(A.T, inv3(matmul(A, A.T)))
+
+
+def cos(x: np.ndarray) -> np.ndarray:
+    """Element-wise cosine by libm (``math.cos``)."""
+    return np.array([math.cos(t) for t in np.asarray(x, dtype=float).ravel().tolist()]).reshape(
+        np.shape(x)
+    )
+
+
+def sin(x: np.ndarray) -> np.ndarray:
+    """Element-wise sine by libm (``math.sin``)."""
+    return np.array([math.sin(t) for t in np.asarray(x, dtype=float).ravel().tolist()]).reshape(
+        np.shape(x)
+    )
+
+
+def arccos(x: np.ndarray) -> np.ndarray:
+    """Element-wise arc cosine by libm (``math.acos``); arguments in [-1, 1]."""
+    return np.array([math.acos(t) for t in np.asarray(x, dtype=float).ravel().tolist()]).reshape(
+        np.shape(x)
+    )
+
+
+def arctan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Element-wise ``atan2(y, x)`` by libm (``math.atan2``), for arrays of one shape."""
+    y = np.asarray(y, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if y.shape != x.shape:
+        raise ValueError(f"arctan2: shapes {y.shape} and {x.shape} differ")
+    vals = [math.atan2(a, b) for a, b in zip(y.ravel().tolist(), x.ravel().tolist(), strict=True)]
+    return np.array(vals).reshape(y.shape)
+
+
+__all__ = [
+    "arccos",
+    "arctan2",
+    "cos",
+    "dot",
+    "inv3",
+    "matTvec",
+    "matmul",
+    "matvec",
+    "norm",
+    "norm3",
+    "pinv_rows",
+    "rowdot",
+    "sin",
+    "solve3",
+]
