@@ -153,15 +153,19 @@ class RunRecord:
     complete: bool = True
     reason: str = ""
     wall_s: float = 0.0
+    #: What the run was computed on (awareness.harness.platform.platform_info): CPU, library
+    #: versions, numpy's dispatch level, OpenBLAS's kernels, numba's target, and ``bits_key``
+    #: (records with equal keys may be compared bit for bit).
+    platform: dict[str, Any] = field(default_factory=dict)
 
     def __eq__(self, other: object) -> bool:
-        """Equal inputs, equal results (the wall time is not a result)."""
+        """Equal inputs, equal results (the wall time and the platform are not results)."""
         if not isinstance(other, RunRecord):
             return NotImplemented
         return all(
             _equal(getattr(self, f.name), getattr(other, f.name))
             for f in fields(self)
-            if f.name != "wall_s"
+            if f.name not in ("wall_s", "platform")
         )
 
     __hash__ = None  # type: ignore[assignment]
@@ -202,6 +206,7 @@ class RunRecord:
             "faults_specified": len(self.fault_specs),
             "faults_injected": len(self.faults_acted),
             "measurements": dict(sorted(self.measurement_counts.items())),
+            "platform": dict(self.platform),
         }
         if self.rows:
             soc = np.column_stack([v for k, v in tbl.items() if k.startswith("battery_soc_")])

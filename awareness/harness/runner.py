@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from awareness.harness.columns import truth_columns
+from awareness.harness.platform import platform_info
 from awareness.harness.quiet import (
     QUIET_UNRECORDED,
     SNAP_SCALARS,
@@ -454,6 +455,7 @@ class Run:
             complete=stop is None,
             reason=reason,
             wall_s=wall_s,
+            platform=platform_info(),
         )
 
 

@@ -411,7 +411,7 @@ def plate_mass_cells(
         if n == 0.0:
             raise ValueError(f"{name} must be non-zero, got {v!r}")
         axes.append(a / n)
-    if abs(float(axes[0] @ axes[1])) > 1e-9:
+    if abs(portable.dot(axes[0], axes[1])) > 1e-9:
         raise ValueError("span_axis_b and chord_axis_b must be perpendicular")
     kk = _cells_k(k)
     f = _exact_moment_fractions(kk)
