@@ -85,6 +85,41 @@ def test_small_solves_against_numpy():
         portable.matmul(np.ones((2, 3)), np.ones((2, 3)))
 
 
+def test_nnls_is_scipys_on_the_thruster_geometry():
+    """Lawson-Hanson in portable arithmetic gives scipy.optimize.nnls's solution on the flight
+    software's problem (the desaturation's thrusters, 6 x 12), to rounding."""
+    from scipy.optimize import nnls
+
+    from awareness.onboard.allocation import ThrusterAllocator
+    from sim.scenario import design_of
+
+    d = design_of(default_scenario()).thrusters
+    M = ThrusterAllocator(d.positions_b_m, d.directions_b, d.max_thrust_n)._M
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        b = np.concatenate([rng.normal(size=3) * 1e-3, np.zeros(3)])
+        x, r = portable.nnls(M, b)
+        x_ref, r_ref = nnls(M, b)
+        assert np.all(x >= 0.0)
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12 * np.abs(x_ref).max())
+        assert r == pytest.approx(r_ref, abs=1e-15)
+    with pytest.raises(ValueError, match="positive definite"):
+        portable.cholesky_solve(np.zeros((2, 2)), np.ones(2))
+
+
+@given(arrays(float, (2, 2), elements=st.floats(-10, 10)), st.booleans())
+def test_sqrt_psd2_factors_like_eigh(M, singular):
+    P = M @ M.T
+    if singular:
+        P = np.outer(M[0], M[0])
+    U = portable.sqrt_psd2(P)
+    np.testing.assert_allclose(U.T @ U, P, atol=1e-12 * (1.0 + np.abs(P).max()))
+    lam = np.linalg.eigvalsh(P)  # rows in eigh's order: ascending eigenvalue
+    np.testing.assert_allclose(
+        np.sum(U * U, axis=1), np.clip(lam, 0, None), atol=1e-12 * (1 + lam.max())
+    )
+
+
 def test_elementwise_functions_are_libm():
     x = np.linspace(-7.0, 7.0, 60).reshape(3, 20)
     assert portable.cos(x).shape == x.shape
@@ -96,6 +131,10 @@ def test_elementwise_functions_are_libm():
     ]
     c = np.clip(x / 7.0, -1.0, 1.0)
     assert portable.arccos(c).ravel().tolist() == [math.acos(t) for t in c.ravel().tolist()]
+    assert portable.exp(x).ravel().tolist() == [math.exp(t) for t in x.ravel().tolist()]
+    assert portable.expm1(x).ravel().tolist() == [math.expm1(t) for t in x.ravel().tolist()]
+    assert portable.log(np.array([0.0, 1.0, math.e, -1.0])).tolist()[:3] == [-math.inf, 0.0, 1.0]
+    assert math.isnan(portable.log(np.array([-1.0]))[0])
 
 
 # --- bit-identity with OpenBLAS's and numpy's CPU-specific paths forced down ---------------------

@@ -12,7 +12,8 @@ procedures." Here:
   which keeps the direction of the delivered torque (a per-wheel clip would rotate it); the
   scale factor and a saturation flag are reported.
 * Thrusters: torque of thruster j is ``(p_j x d_j) f_j``, ``0 <= f_j <= f_max``. Non-negative
-  least squares (scipy.optimize.nnls, Lawson & Hanson 1974) on the stacked torque *and* force
+  least squares (Lawson & Hanson 1974: sim.models.portable.nnls, scipy.optimize.nnls's
+  algorithm in portable arithmetic) on the stacked torque *and* force
   rows ``[B; F] f = [u; 0]``: among thrust sets giving the torque, it prefers ones with no net
   force (both halves of a couple), so desaturation does not perturb the trajectory. If the
   result exceeds ``f_max`` it is scaled uniformly (direction preserved, reported).
@@ -23,7 +24,7 @@ procedures." Here:
   torque, ``tau = -A^+ (u_att - T_achieved)``, so the attitude keeps being tracked while the
   wheels unload (Wie 2008, sec. 7.5, momentum dumping; Sidi 1997, sec. 7.6).
 
-Per-step functions use precomputed matrices; scipy's nnls is called only while thrusters fire.
+Per-step functions use precomputed matrices; the NNLS runs only while thrusters fire.
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import nnls
 
 # The compiled kernels (allocation runs at every control step: as numpy on 3- and 4-vectors it
 # cost some 40 us a step) live in awareness.onboard.kernels, beside the flight software's
@@ -233,7 +233,7 @@ class ThrusterAllocator:
         if not np.any(u):
             z = np.zeros(self.n)
             return ThrusterAllocation(z, np.zeros(3), np.zeros(3), 1.0, False, 0.0)
-        f, _ = nnls(self._M, np.concatenate([u, np.zeros(3)]))
+        f, _ = portable.nnls(self._M, np.concatenate([u, np.zeros(3)]))
         peak = float(np.max(f))
         scale = 1.0
         if peak > self.max_thrust_n:

@@ -140,6 +140,82 @@ def solve3(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(x)
 
 
+def cholesky_solve(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``x`` with ``M x = b`` for a symmetric positive definite ``M`` (n x n, small): Cholesky
+    ``M = L L^T`` (Golub & Van Loan 2013, Algorithm 4.2.2) and two triangular solves; raises
+    ValueError if a pivot is not positive."""
+    A = np.asarray(M, dtype=float).tolist()
+    y = np.asarray(b, dtype=float).tolist()
+    n = len(A)
+    L = [[0.0] * n for _ in range(n)]
+    for j in range(n):
+        d = A[j][j]
+        for k in range(j):
+            d -= L[j][k] * L[j][k]
+        if not (d > 0.0 and math.isfinite(d)):
+            raise ValueError("matrix is not positive definite")
+        L[j][j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            s = A[i][j]
+            for k in range(j):
+                s -= L[i][k] * L[j][k]
+            L[i][j] = s / L[j][j]
+    for i in range(n):  # L z = b
+        s = y[i]
+        for k in range(i):
+            s -= L[i][k] * y[k]
+        y[i] = s / L[i][i]
+    for i in range(n - 1, -1, -1):  # L^T x = z
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k][i] * y[k]
+        y[i] = s / L[i][i]
+    return np.array(y)
+
+
+def nnls(A: np.ndarray, b: np.ndarray, max_iter: int | None = None) -> tuple[np.ndarray, float]:
+    """``(x, |A x - b|)`` minimising ``|A x - b|`` subject to ``x >= 0``: the active-set method of
+    Lawson & Hanson (1974, ch. 23) on the normal equations (Bro & De Jong 1997), the algorithm of
+    ``scipy.optimize.nnls`` (whose compiled code reaches LAPACK). For the small problems of the
+    flight software (a thruster allocation: 6 x 12)."""
+    A = np.asarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    m, n = A.shape
+    AtA = matmul(A.T, A)
+    Atb = matTvec(A, b)
+    tol = 10.0 * max(m, n) * np.finfo(float).eps * max(1.0, float(np.max(np.abs(AtA))))
+    x = np.zeros(n)
+    passive = np.zeros(n, dtype=bool)
+    w = Atb.copy()
+    limit = 3 * n if max_iter is None else int(max_iter)
+
+    def solve_passive() -> np.ndarray:
+        s = np.zeros(n)
+        idx = np.flatnonzero(passive)
+        s[idx] = cholesky_solve(AtA[np.ix_(idx, idx)], Atb[idx])
+        return s
+
+    for _ in range(limit):
+        free = ~passive
+        # Done when no free variable would lower the residual, or when m columns are in use
+        # (they span the data: more would be dependent, their normal equations singular).
+        if not free.any() or not np.any(w[free] > tol) or passive.sum() >= m:
+            break
+        j = int(np.argmax(np.where(free, w, -np.inf)))
+        passive[j] = True
+        s = solve_passive()
+        while np.any(s[passive] <= tol):
+            neg = passive & (s <= tol)
+            alpha = float(np.min(x[neg] / (x[neg] - s[neg])))
+            x = x + alpha * (s - x)
+            passive &= x > tol
+            x[~passive] = 0.0
+            s = solve_passive()
+        x = s
+        w = Atb - matvec(AtA, x)
+    return x, norm(matvec(A, x) - b)
+
+
 def pinv_rows(A: np.ndarray) -> np.ndarray:
     """Moore-Penrose pseudo-inverse ``A^T (A A^T)^-1`` of a (3, n) matrix of full row rank
     (a wheel or thruster geometry); raises ValueError if ``A A^T`` is singular."""
@@ -147,6 +223,52 @@ def pinv_rows(A: np.ndarray) -> np.ndarray:
     if A.ndim != 2 or A.shape[0] != 3:
         raise ValueError(f"pinv_rows: A must have shape (3, n), got {A.shape}")
     return matmul(A.T, inv3(matmul(A, A.T)))
+
+
+def _map(f, x) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    return np.array([f(t) for t in a.ravel().tolist()]).reshape(a.shape)
+
+
+def exp(x: np.ndarray) -> np.ndarray:
+    """Element-wise ``e**x`` by libm (``math.exp``)."""
+    return _map(math.exp, x)
+
+
+def expm1(x: np.ndarray) -> np.ndarray:
+    """Element-wise ``e**x - 1`` by libm (``math.expm1``)."""
+    return _map(math.expm1, x)
+
+
+def log(x: np.ndarray) -> np.ndarray:
+    """Element-wise natural logarithm by libm; ``-inf`` at 0 (as numpy's), NaN below."""
+
+    def f(t: float) -> float:
+        return math.log(t) if t > 0.0 else (-math.inf if t == 0.0 else math.nan)
+
+    return _map(f, x)
+
+
+def sqrt_psd2(P: np.ndarray) -> np.ndarray:
+    """``U`` with ``U^T U = P`` for a symmetric positive semi-definite 2x2 ``P``: the rows are
+    the eigenvectors scaled by the square roots of their eigenvalues (ascending, as
+    ``np.linalg.eigh`` orders them), in closed form (negative rounding clipped to 0)."""
+    (a, b), (_, c) = np.asarray(P, dtype=float).tolist()
+    h = 0.5 * (a - c)
+    r = math.hypot(h, b)
+    mid = 0.5 * (a + c)
+    lam = (max(mid - r, 0.0), max(mid + r, 0.0))
+    if r == 0.0:  # a multiple of the identity: any basis
+        vecs = ((1.0, 0.0), (0.0, 1.0))
+    else:  # the larger eigenvalue's eigenvector (h + r, b) / |.|, the smaller's perpendicular
+        if h >= 0.0:
+            vx, vy = h + r, b
+        else:
+            vx, vy = b, r - h
+        n = math.hypot(vx, vy)
+        vx, vy = vx / n, vy / n
+        vecs = ((-vy, vx), (vx, vy))
+    return np.array([[math.sqrt(lam[k]) * v for v in vecs[k]] for k in range(2)])
 
 
 def cos(x: np.ndarray) -> np.ndarray:
@@ -183,16 +305,22 @@ def arctan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
 __all__ = [
     "arccos",
     "arctan2",
+    "cholesky_solve",
     "cos",
     "dot",
+    "exp",
+    "expm1",
     "inv3",
+    "log",
     "matTvec",
     "matmul",
     "matvec",
+    "nnls",
     "norm",
     "norm3",
     "pinv_rows",
     "rowdot",
     "sin",
     "solve3",
+    "sqrt_psd2",
 ]

@@ -84,12 +84,12 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from filterpy.kalman import JulierSigmaPoints, unscented_transform
+from filterpy.kalman import JulierSigmaPoints
 from scipy import stats
-from scipy.spatial.transform import Rotation
 from scipy.special import ndtr, ndtri
 
 from sim.models import comms as C
+from sim.models import portable
 from sim.models.constants import C_M_S
 
 __all__ = [
@@ -168,9 +168,9 @@ def _count(name: str, n) -> int:
 
 def _unit3(name: str, v) -> np.ndarray:
     a = np.asarray(v, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 1e-12:
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or not portable.norm(a) > 1e-12:
         raise ValueError(f"{name} must be a finite non-zero 3-vector, got {v!r}")
-    return a / np.linalg.norm(a)
+    return a / portable.norm(a)
 
 
 def _attitude_cov(name: str, P) -> np.ndarray:
@@ -320,19 +320,31 @@ def off_boresight_cov(attitude_cov_b, boresight_b) -> np.ndarray:
 def _perp(P: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(E, P_perp)``: a 3x2 orthonormal basis of the plane perpendicular to ``b`` and the
     covariance of the deflection ``E^T (phi x b)`` in it."""
-    E = np.linalg.svd(b[None, :])[2][1:].T
-    G = E.T @ np.cross(np.eye(3), b).T  # phi x b = cross(I, b)^T phi
-    Pp = G @ P @ G.T
+    # E: e1 perpendicular to b and to the body axis b is least along, e2 = b x e1.
+    helper = np.zeros(3)
+    helper[int(np.argmin(np.abs(b)))] = 1.0
+    e1 = np.cross(b, helper)
+    e1 /= portable.norm(e1)
+    E = np.column_stack((e1, np.cross(b, e1)))
+    G = portable.matmul(E.T, np.cross(np.eye(3), b).T)  # phi x b = cross(I, b)^T phi
+    Pp = portable.matmul(portable.matmul(G, P), G.T)
     return E, 0.5 * (Pp + Pp.T)
 
 
 def _off_axis_rad(phi_b: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Angle [rad] of ``t`` from the boresight ``R(phi) b`` for rows ``phi`` (k x 3).
 
-    scipy's Rotation.from_rotvec is the toolkit's rotation of a rotation vector (scalar-last
-    Hamilton, same R as sim.models.quaternion: pinned by test), batched over the rows."""
-    bb = Rotation.from_rotvec(phi_b).apply(b)
-    return np.arctan2(np.linalg.norm(np.cross(bb, t), axis=1), bb @ t)
+    The rotation of a rotation vector as scipy's Rotation.from_rotvec makes it (scalar-last
+    Hamilton, same R as sim.models.quaternion), batched over the rows, by Rodrigues' formula ``b cos a + (k x b) sin a + k (k . b)(1 - cos a)`` (``a = |phi|``,
+    ``k = phi / a``) in sim.models.portable's arithmetic."""
+    phi = np.asarray(phi_b, dtype=float)
+    a = np.sqrt(portable.rowdot(phi, phi))
+    k = np.divide(phi, a[:, None], out=np.zeros_like(phi), where=a[:, None] > 0.0)
+    c, s = portable.cos(a)[:, None], portable.sin(a)[:, None]
+    kb = portable.matmul(k, b[:, None])
+    bb = b * c + np.cross(k, b) * s + k * (kb * (1.0 - c))
+    cr = np.cross(bb, t)
+    return portable.arctan2(np.sqrt(portable.rowdot(cr, cr)), portable.matmul(bb, t[:, None])[:, 0])
 
 
 def _pointing_loss_db(theta_rad: np.ndarray, pattern: C.AntennaPattern) -> np.ndarray:
@@ -341,10 +353,10 @@ def _pointing_loss_db(theta_rad: np.ndarray, pattern: C.AntennaPattern) -> np.nd
 
 
 def _psd_sqrt(P: np.ndarray) -> np.ndarray:
-    """``U`` with ``U^T U = P`` for a positive semi-definite ``P`` (symmetric eigen-decomposition;
-    filterpy's default Cholesky refuses a singular P, e.g. a zero sigma)."""
-    lam, V = np.linalg.eigh(P)
-    return np.sqrt(np.clip(lam, 0.0, None))[:, None] * V.T
+    """``U`` with ``U^T U = P`` for a positive semi-definite 2x2 ``P`` (its eigen-decomposition in
+    closed form, sim.models.portable.sqrt_psd2; filterpy's default Cholesky refuses a singular
+    P, e.g. a zero sigma)."""
+    return portable.sqrt_psd2(P)
 
 
 def cn0_distribution(
@@ -401,9 +413,10 @@ def cn0_distribution(
     if method == "unscented":
         E, P_perp = _perp(P, b)
         points = JulierSigmaPoints(2, kappa=1.0, sqrt_method=_psd_sqrt)
-        d = points.sigma_points(np.zeros(2), P_perp) @ E.T  # deflections of the boresight
-        m, v = unscented_transform(cn0(np.cross(b, d))[:, None], points.Wm, points.Wc)
-        mean, var = float(m[0]), float(v[0, 0])  # weights all > 0: v >= 0
+        d = portable.matmul(points.sigma_points(np.zeros(2), P_perp), E.T)  # of the boresight
+        y = cn0(np.cross(b, d))  # the unscented transform of a scalar (filterpy's, in order)
+        mean = portable.dot(points.Wm, y)
+        var = portable.dot(points.Wc, (y - mean) ** 2)  # weights all > 0: var >= 0
     else:  # linear: C/N0 at phi = 0 and the analytic partial of the pointing loss
         mean, J = float(cn0(np.zeros((1, 3)))[0]), np.zeros(3)
         max_loss_db = pattern.peak_gain_dbi - pattern.floor_gain_dbi
@@ -413,7 +426,7 @@ def cn0_distribution(
             # dtheta/dphi = -(b x t) / sin(theta_0) (cos theta = t . (b + phi x b)).
             dl_dtheta = 24.0 * theta0 / pattern.half_power_beamwidth_rad**2
             J = dl_dtheta * np.cross(b, t) / math.sin(theta0)
-        var = float(J @ P @ J)
+        var = portable.dot(J, portable.matvec(P, J))
     var += unc.var_db2
     return Cn0Distribution(method, mean, math.sqrt(var), None, cn0_nom, theta0)
 
@@ -467,9 +480,9 @@ def go_back_n_efficiency(fer, window: int, pipe, p_ack: float = 0.0):
     w = np.minimum(_count("window", window), beta)
     s = (1.0 - f) * (1.0 - _probability("p_ack", p_ack, hi_open=True))
     with np.errstate(divide="ignore", invalid="ignore"):
-        log_s = np.log(s)  # -inf at s = 0
-        s_w = np.exp(w * log_s)
-        g = np.where(s < 1.0, (1.0 - s) / -np.expm1(w * log_s), 1.0 / w)  # limit 1/W' at s = 1
+        log_s = portable.log(s)  # -inf at s = 0 (libm: sim.models.portable)
+        s_w = portable.exp(w * log_s)
+        g = np.where(s < 1.0, (1.0 - s) / -portable.expm1(w * log_s), 1.0 / w)  # 1/W' at s = 1
     eta = s / (g * (beta - w * s_w) + s)
     return float(eta) if eta.ndim == 0 else eta
 
@@ -545,11 +558,11 @@ def gbn_throughput_distribution(
     window, p_ack = _count("window", window), _probability("p_ack", p_ack, hi_open=True)
     x, w = cn0_dist._nodes()
     y = _throughput(x, rate, code, pipe, window, p_ack)
-    mean = float(w @ y)
+    mean = portable.dot(w, y)
     if cn0_dist.samples_dbhz is not None:
         std = float(np.std(y, ddof=1))
     else:
-        std = math.sqrt(max(float(w @ (y - mean) ** 2), 0.0))
+        std = math.sqrt(max(portable.dot(w, (y - mean) ** 2), 0.0))
     samples = _readonly(y) if cn0_dist.samples_dbhz is not None else None
     return ThroughputDistribution(
         cn0_dist, rate, code, int(frame_bits), float(rtt_s), window, p_ack, pipe, mean, std, samples
