@@ -12,8 +12,8 @@ Three checks, each able to fail:
 - the code a run executes holds no call that reaches them (``@``, ``dot``, ``np.linalg`` solves
   and vector norms, ``einsum``, numpy's dispatched transcendental functions, scipy.stats), found
   from the lines a run executes and the syntax tree of each: this catches the AVX-512-only paths
-  that this machine cannot take. The onboard estimators (awareness.onboard.estimation) are the
-  stated exception (README, "Reproducibility").
+  that this machine cannot take. The onboard estimators (awareness.onboard.estimation but its
+  link model) are the stated exception (README, "Reproducibility").
 """
 
 from __future__ import annotations
@@ -223,8 +223,12 @@ DISPATCHED = frozenset(
 #: Functions that call BLAS (or a LAPACK routine on top of it).
 BLAS = frozenset("dot vdot inner matmul tensordot einsum".split())
 LINALG = frozenset("norm inv solve pinv lstsq det slogdet eig eigh svd qr multi_dot".split())
-#: Paths exempt, and why: the estimators still run on BLAS (README, "Reproducibility").
-EXEMPT = ("awareness/onboard/estimation/",)
+#: Paths exempt, and why: the estimators still run on BLAS (README, "Reproducibility"); the
+#: stochastic link model (estimation/link.py), which the flight software plans with, is not.
+EXEMPT = tuple(
+    f"awareness/onboard/estimation/{m}.py"
+    for m in ("core", "orbit", "attitude", "battery", "knowledge")
+)
 
 
 def _np_attr(node: ast.AST) -> str | None:
@@ -289,6 +293,32 @@ def test_the_checker_finds_what_it_looks_for():
     assert sorted(found) == [1, 2, 3, 4, 7, 8, 9]
 
 
+def _rare_flight_software_paths(sc) -> None:
+    """What the flight software does a few times a day, which a short run does not reach: plan
+    a pass's downlink rate (as FlightSoftware._plan_link_rate) and allocate a desaturation's
+    thrusters."""
+    from awareness.onboard.allocation import ThrusterAllocator
+    from awareness.onboard.estimation import link as L
+    from sim.models import comms as C
+    from sim.scenario import design_of
+
+    d = design_of(sc)
+    for method in ("unscented", "linear"):
+        dist = L.cn0_distribution(
+            d.link, 2.5e11, 1e-4 * np.eye(3), d.antenna.boresight_b, method=method
+        )
+        L.plan_downlink_rate(
+            dist,
+            d.link,
+            frame_bits=C.CCSDS_FRAME_BITS,
+            rtt_s=L.round_trip_light_time_s(2.5e11),
+            window=C.GO_BACK_N_WINDOW,
+            p_required=0.99,
+        )
+    t = d.thrusters
+    ThrusterAllocator(t.positions_b_m, t.directions_b, t.max_thrust_n).allocate([1e-4, -2e-4, 0.0])
+
+
 def test_a_run_executes_no_call_that_reaches_blas_or_dispatched_numpy():
     executed: set[tuple[str, int]] = set()
     roots = tuple(str(ROOT / p) + os.sep for p in ("sim", "awareness", "faults"))
@@ -310,6 +340,7 @@ def test_a_run_executes_no_call_that_reaches_blas_or_dispatched_numpy():
     try:
         simulate(sc, duration_s=1200.0, knowledge=None, with_sensors=False)
         simulate(sc, duration_s=1200.0, knowledge="perfect")
+        _rare_flight_software_paths(sc)
     finally:
         sys.settrace(old)
     assert len(executed) > 1000  # the tracer saw the run
