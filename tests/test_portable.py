@@ -221,7 +221,7 @@ DISPATCHED = frozenset(
     "expm1 log log2 log10 log1p power cbrt float_power".split()
 )
 #: Functions that call BLAS (or a LAPACK routine on top of it).
-BLAS = frozenset("dot vdot inner matmul tensordot einsum".split())
+BLAS = frozenset("dot vdot inner matmul tensordot einsum polyfit cov corrcoef".split())
 LINALG = frozenset("norm inv solve pinv lstsq det slogdet eig eigh svd qr multi_dot".split())
 #: Paths exempt, and why: the estimators still run on BLAS (README, "Reproducibility"); the
 #: stochastic link model (estimation/link.py), which the flight software plans with, is not.
@@ -278,8 +278,8 @@ def offending_lines(source: str) -> dict[int, str]:
                 axis = any(k.arg == "axis" for k in node.keywords)
                 if fn in LINALG and not (fn == "norm" and axis):  # a norm along an axis: sums
                     mark(node, f"np.{name} (BLAS/LAPACK)")
-            elif _root(node.func) in ("stats", "special"):
-                mark(node, "scipy.stats (numpy's dispatched functions)")
+            elif _root(node.func) in ("stats", "linalg"):  # scipy.stats, scipy.linalg
+                mark(node, "scipy.stats or scipy.linalg (numpy's dispatched functions, LAPACK)")
     return found
 
 

@@ -352,7 +352,13 @@ class FrameErrorCurve:
                 )
         x = np.array([q[0] for q in pts])
         z = -ndtri(np.array([q[1] for q in pts]))  # Q^-1(fer)
-        sigma, mu = np.polyfit(z, x, 1)
+        # The least-squares line x = mu + sigma z in closed form, each sum exactly rounded
+        # (math.fsum): np.polyfit's LAPACK solve rounds by the CPU's kernels (sim.models.portable).
+        zl, xl = z.tolist(), x.tolist()
+        z_mean, x_mean = math.fsum(zl) / len(zl), math.fsum(xl) / len(xl)
+        sigma = math.fsum((a - z_mean) * (b - x_mean) for a, b in zip(zl, xl, strict=True))
+        sigma /= math.fsum((a - z_mean) ** 2 for a in zl)
+        mu = x_mean - sigma * z_mean
         if not sigma > 0.0:  # cannot happen with decreasing points; guards the fit
             raise ValueError(f"points give a non-decreasing fit (sigma_db={sigma})")
         object.__setattr__(self, "points", pts)
