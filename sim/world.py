@@ -711,10 +711,12 @@ class World:
         """Non-gravitational force on the orbit [N], inertial: SRP, and SEP and thruster thrust
         turned by the current attitude (held until the next flush)."""
         st = self.state
-        return self._srp_force_i + portable.matvec(
-            Q.to_matrix_kernel(st.q_i_b),
-            st.sep_thrust_b + portable.matvec(self.thrusters.force_matrix, st.thruster_forces_n),
-        )
+        f_b = st.sep_thrust_b
+        if st.thruster_forces_n.any():  # (the firing flag is set after the anchor is)
+            f_b = f_b + portable.matvec(self.thrusters.force_matrix, st.thruster_forces_n)
+        if not f_b.any():  # no thrust (most of the time): the SRP alone
+            return self._srp_force_i + 0.0
+        return self._srp_force_i + portable.matvec(Q.to_matrix_kernel(st.q_i_b), f_b)
 
     def _orbit_to(self, t_end_s: float) -> None:
         """The orbit part propagated to ``t_end_s`` with the forces in effect (sim.propagator)."""

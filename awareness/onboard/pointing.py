@@ -217,9 +217,8 @@ def target_pointing_attitude(
     helper_i = np.eye(3)[int(np.argmin(np.abs(ut)))]
     q0 = align_attitude(bs, ut, helper, helper_i)
     u0_b = Q.rotate_inverse(q0, us)  # Sun in the base body axes
-    rolls = np.linspace(0.0, 2.0 * math.pi, int(n_roll), endpoint=False)
+    rolls, c, s = _roll_grid(int(n_roll))
     # Rolling the body by +r about bs turns body-frame vectors by -r about bs (Rodrigues).
-    c, s = portable.cos(rolls)[:, None], portable.sin(rolls)[:, None]
     par = bs * portable.dot(bs, u0_b)
     (b0, b1, b2), (v0, v1, v2) = bs.tolist(), u0_b.tolist()
     bxu = np.array([b1 * v2 - b2 * v1, b2 * v0 - b0 * v2, b0 * v1 - b1 * v0])  # np.cross's
@@ -230,6 +229,17 @@ def target_pointing_attitude(
     p, _ = _power_best_wings(arrays, U / np.linalg.norm(U, axis=1)[:, None], 1.0)
     r = float(rolls[int(np.argmax(p))])
     return Q.normalize(Q.multiply(q0, Q.from_rotvec(r * bs)))
+
+
+@functools.lru_cache(maxsize=8)
+def _roll_grid(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` roll angles over a turn and their cosines and sines as (n, 1) columns (made once
+    per ``n``: the grid is fixed; read-only, shared by the cache)."""
+    rolls = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    out = (rolls, portable.cos(rolls)[:, None], portable.sin(rolls)[:, None])
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, fraction: float) -> np.ndarray:
