@@ -184,6 +184,8 @@ def test_records_are_bit_identical_with_the_cpu_specific_paths_forced_down(varia
     variants = _forced_variants()
     if variant not in variants:
         pytest.skip("no other OpenBLAS kernels or numpy dispatch level to force on this machine")
+    if variants[variant].get("OPENBLAS_CORETYPE") == os.environ.get("OPENBLAS_CORETYPE"):
+        pytest.skip(f"this process already runs {variant}'s kernels")
     env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE",)}
     env |= variants[variant]
     for case, kw in CASES.items():
