@@ -23,7 +23,7 @@ from awareness.harness.columns import truth_columns
 from awareness.harness.runner import build
 from awareness.onboard.estimation.knowledge import EstimatedKnowledge, estimated_knowledge
 from awareness.onboard.estimation.orbit import relative
-from awareness.onboard.knowledge import InitialKnowledge, Knowledge
+from awareness.onboard.knowledge import InitialKnowledge, Knowledge, OnboardConfig
 from sim.models import measurements as M
 from sim.models import power as PW
 from sim.models import quaternion as Q
@@ -70,7 +70,7 @@ INIT = _initial()
 
 
 def _ek(scenario=SC, initial: InitialKnowledge = INIT) -> EstimatedKnowledge:
-    return estimated_knowledge(DESIGN, scenario, T0, initial)
+    return estimated_knowledge(DESIGN, OnboardConfig(T0, scenario.estimation), initial)
 
 
 # --- hand-made, noise-free measurements of the spacecraft of INIT ----------------------------
@@ -201,7 +201,7 @@ def _reasons(k: Knowledge) -> set[tuple[str, str]]:
 def test_built_from_the_design_and_the_uplink_alone(filters, names):
     # The factory reads the scenario for [estimation] only: a stand-in with nothing else works.
     est = with_overrides(SC, estimation=filters).estimation if filters else SC.estimation
-    ek = estimated_knowledge(DESIGN, SimpleNamespace(estimation=est), T0, INIT)
+    ek = estimated_knowledge(DESIGN, OnboardConfig(T0, est), INIT)
     k0 = ek.update(T0, [], [])
     assert ek.label.startswith("estimated") and k0.source == ek.label
     assert all(n in ek.label for n in names)

@@ -21,6 +21,7 @@ from test_estimated_knowledge import DESIGN, Q0, SC, T0, _initial
 from awareness.onboard.estimation.attitude import AttitudeMEKF, AttitudeUKF
 from awareness.onboard.estimation.core import _writable
 from awareness.onboard.estimation.knowledge import estimated_knowledge
+from awareness.onboard.knowledge import OnboardConfig
 from sim.models import quaternion as Q
 from sim.models.interfaces import Measurement, MeasurementBlock, Reports
 from sim.scenario import with_overrides
@@ -90,8 +91,8 @@ def _records(innovations) -> list[tuple]:
 @pytest.mark.parametrize("attitude_filter", ["mekf", "ukf"])
 def test_gathering_the_gyro_rows_as_columns_changes_nothing(attitude_filter):
     s = with_overrides(SC, estimation={"attitude_filter": attitude_filter})
-    fast = estimated_knowledge(DESIGN, s, T0, _initial())
-    ref = estimated_knowledge(DESIGN, s, T0, _initial())
+    fast = estimated_knowledge(DESIGN, OnboardConfig(T0, s.estimation), _initial())
+    ref = estimated_knowledge(DESIGN, OnboardConfig(T0, s.estimation), _initial())
     ref._gather = lambda measurements: None  # the reference path for every step
     taken = []
     gather = fast._gather
@@ -249,7 +250,7 @@ def test_rejection_records_carry_the_default_empty_innovation():
 
 
 def test_the_decimated_voltage_detail_follows_the_period():
-    ek = estimated_knowledge(DESIGN, SC, T0, _initial())
+    ek = estimated_knowledge(DESIGN, OnboardConfig(T0, SC.estimation), _initial())
     b = ek.battery
     cov = np.array([[1e-4]])
     for k, period in enumerate((10.0, 10.0, 30.0, 7.5)):
@@ -264,7 +265,7 @@ def test_the_decimated_voltage_detail_follows_the_period():
 def test_orbit_snapshot_in_floats_is_the_numpy_step():
     s = with_overrides(SC, estimation={"orbit_filter": "ukf"})
     for scenario in (SC, s):
-        ek = estimated_knowledge(DESIGN, scenario, T0, _initial())
+        ek = estimated_knowledge(DESIGN, OnboardConfig(T0, scenario.estimation), _initial())
         rng = np.random.default_rng(14)
         for k in range(1, 6):
             ek.update(T0 + k, _step_reports(k, rng), [])
@@ -300,7 +301,7 @@ def test_decimated_runs_take_the_rows_the_row_by_row_rule_takes():
         s = with_overrides(
             SC, estimation={"star_tracker_update_s": period_st, "sun_sensor_update_s": 0.3}
         )
-        ek = estimated_knowledge(DESIGN, s, T0, _initial())
+        ek = estimated_knowledge(DESIGN, OnboardConfig(T0, s.estimation), _initial())
         n_checked = 0
         for k in range(1, 40):
             t1 = T0 + k

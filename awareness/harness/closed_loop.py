@@ -20,6 +20,7 @@ from awareness.harness.knowledge import PerfectKnowledge, uplinked_initial
 from awareness.harness.recorder import QUAT, XYZ, Column
 from awareness.onboard.executive import ExecutiveConfig
 from awareness.onboard.flight_software import FlightSoftware, FswConfig
+from awareness.onboard.knowledge import OnboardConfig
 
 
 def fsw_config(scenario, design, t0_s: float) -> FswConfig:
@@ -49,10 +50,11 @@ class ClosedLoopOnboard:
     """The flight software as the runner drives it, with its record columns."""
 
     def __init__(self, world, knowledge_factory=None, seeds=None) -> None:
-        """``knowledge_factory(design, scenario, t0_s, initial) -> KnowledgeSource`` (None: the
-        harness's labelled perfect knowledge, which alone may read the World); ``initial`` is
+        """``knowledge_factory(design, config, initial) -> KnowledgeSource`` (None: the
+        harness's labelled perfect knowledge, which alone may read the World): ``design`` the
+        design record, ``config`` the OnboardConfig (start time, ``[estimation]``), ``initial``
         the uplinked InitialKnowledge, drawn with ``seeds.generator("ground_uplink")``
-        (sim.seeding.RunSeeds; required with a factory)."""
+        (sim.seeding.RunSeeds; required with a factory). Nothing else of the scenario."""
         if knowledge_factory is None:
             source = PerfectKnowledge(world)
         else:
@@ -60,7 +62,8 @@ class ClosedLoopOnboard:
                 raise ValueError("ClosedLoopOnboard: a knowledge factory needs the run's seeds")
             rng = seeds.generator("ground_uplink")
             initial = uplinked_initial(world, world.scenario.estimation, rng)
-            source = knowledge_factory(world.design, world.scenario, world.t0_s, initial)
+            config = OnboardConfig(world.t0_s, world.scenario.estimation)
+            source = knowledge_factory(world.design, config, initial)
         self.knowledge_label = getattr(source, "label", type(source).__name__)
         #: False when the knowledge source reads no measurement (perfect knowledge): the
         #: runner may then hand the fast sensors' samples over in larger batches.

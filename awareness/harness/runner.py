@@ -580,7 +580,9 @@ def build(
     target, a sensor fault without sensors, out-of-range magnitude) raises FaultSpecError here.
     ``knowledge``: ``"estimated"`` (the flight software on its own filters,
     awareness.onboard.estimation.knowledge.estimated_knowledge), ``"perfect"`` (on a labelled
-    copy of the truth), ``factory(design, scenario, t0_s, initial) -> KnowledgeSource`` or None
+    copy of the truth), ``factory(design, config, initial) -> KnowledgeSource`` (the design
+    record, the awareness.onboard.knowledge.OnboardConfig and the uplinked initial knowledge:
+    nothing else of the scenario) or None
     (no flight software).
     With ``duration_s``, a fault due at or after the end is an error (a warning with
     ``allow_late_faults``).

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -120,6 +120,20 @@ class InitialKnowledge:
     position_sigma_m: float
     velocity_sigma_m_s: float
     soc_sigma: float
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    """What the operators configure onboard besides the design: the run's start time [s TDB]
+    and the estimators' settings (the scenario's ``[estimation]`` table, read by attribute).
+
+    With the design record and the uplinked :class:`InitialKnowledge` this is all a knowledge
+    factory receives (DESIGN.md, "The knowledge seam"): the scenario itself, its fault tables
+    and its true initial state are out of reach by construction
+    (tests/test_onboard_view.py walks everything the onboard software holds)."""
+
+    t0_s: float
+    estimation: Any
 
 
 @runtime_checkable

@@ -33,7 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from awareness.onboard.estimation.core import Innovation, time_key
-from awareness.onboard.knowledge import InitialKnowledge, Knowledge
+from awareness.onboard.knowledge import InitialKnowledge, Knowledge, OnboardConfig
 from sim.models import quaternion as Q
 from sim.models.constants import GM_SUN_M3_S2
 from sim.models.interfaces import Command, Measurement, MeasurementBlock
@@ -779,12 +779,11 @@ def _rates(w, ndim: int = 1) -> bool:
     return type(w) is np.ndarray and w.dtype == np.float64 and w.ndim == ndim and w.shape[-1] == 3
 
 
-def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge):
+def estimated_knowledge(design, config: OnboardConfig, initial: InitialKnowledge):
     """The default onboard knowledge source (a knowledge factory for
-    awareness.harness.runner.simulate): the filters chosen in ``scenario.estimation``, built
-    from ``design`` (the spacecraft and its sensors as specified, the ephemerides it carries)
-    and the uplinked ``initial`` knowledge. ``scenario`` is read for ``estimation`` (operators'
-    tuning) only."""
+    awareness.harness.runner.simulate): the filters chosen in ``config.estimation``, built
+    from ``design`` (the spacecraft and its sensors as specified, the ephemerides it carries),
+    starting at ``config.t0_s`` from the uplinked ``initial`` knowledge."""
     from awareness.onboard.estimation.attitude import AttitudeMEKF, AttitudeUKF
     from awareness.onboard.estimation.battery import CoulombCountingSoC
     from awareness.onboard.estimation.orbit import (
@@ -794,7 +793,8 @@ def estimated_knowledge(design, scenario, t0_s: float, initial: InitialKnowledge
         srp_psd_m2_s3,
     )
 
-    est = scenario.estimation
+    est = config.estimation
+    t0_s = float(config.t0_s)
     ns = design.sensors
     gate = est.gate_probability
     att_cls = AttitudeMEKF if est.attitude_filter == "mekf" else AttitudeUKF
