@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -235,20 +236,29 @@ def test_ctrl_c_during_the_warm_up_exits_130_and_leaves_no_worker(tmp_path, comm
         # background job of a non-interactive shell)
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
+    lines: list[str] = []  # stderr as it comes (read by a thread: the pipe must not fill)
+    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
+    reader.start()
+    announced = "first run on this machine: compiling the numba kernels"
     children: set[int] = set()
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 120.0
     while time.monotonic() < deadline and p.poll() is None:
         children |= _children(p.pid)
-        if any("spawn_main" in _cmdline(c) for c in children):
-            time.sleep(1.0)  # the worker is compiling
+        worker = any("spawn_main" in _cmdline(c) for c in children)
+        # a worker is up and (for the run) the compile announced: the workers are compiling
+        if worker and (command == "warmup" or any(announced in s for s in lines)):
+            time.sleep(1.0)
             children |= _children(p.pid)
             break
         time.sleep(0.05)
     if p.poll() is not None:
-        pytest.fail(f"the warm-up ended before it could be interrupted: {p.communicate()[1]}")
+        reader.join(timeout=5)
+        pytest.fail(f"the warm-up ended before it could be interrupted: {''.join(lines)}")
     assert any("spawn_main" in _cmdline(c) for c in children), "no worker was started"
     os.killpg(p.pid, signal.SIGINT)
-    _, err = p.communicate(timeout=30)
+    p.wait(timeout=30)
+    reader.join(timeout=10)
+    err = "".join(lines)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err, err
     if command == "run":
