@@ -197,7 +197,11 @@ def test_covariance_propagation_matches_the_closed_form():
     -c (sigma_b0^2 t + q_b t^2 / 2), c = 1 / (3600 Q) (the gyro-bias form, Crassidis & Junkins
     2012 sec. 7.2), whatever the steps; the mean is SoC0 + c I t."""
     sz, sb, qb, t = 0.05, 0.05, 1e-6, 3600.0
-    f = CoulombCountingSoC(B, 1, T0, 0.6, current_sigma_a=SIGMA_I, bias_walk_a_sqrt_s=qb)
+    # one current sample, held for the hour and trusted (the silent-current growth off: its
+    # own closed form is in tests/test_estimator_time_and_silence.py)
+    f = CoulombCountingSoC(
+        B, 1, T0, 0.6, current_sigma_a=SIGMA_I, bias_walk_a_sqrt_s=qb, silent_current_sigma_a=0.0
+    )
     m = Measurement(T0, "battery_current_1", np.array([-0.5]), COV_I)
     assert f.update(m).accepted
     for h in np.linspace(1.0, t, 977)[:-1]:  # uneven steps
@@ -355,6 +359,7 @@ def test_every_rejection_reason_through_the_public_interface():
         return g
 
     f, twin = make(), make()  # the twin sees only the accepted samples
+    f.set_clock(T0 + 2.0)  # the onboard clock: a sample stamped after it is "future"
     v_ok = P.ocv_v(0.6, B) + B.r_int_ohm * -0.3  # about what pack 1 reads
     cases = [
         (_m(T0 + 2.0, "battery_current_1", math.nan), "not_finite"),
@@ -362,6 +367,7 @@ def test_every_rejection_reason_through_the_public_interface():
         (_m(T0 + 2.0, "battery_current_1", 0.1, valid=False), "invalid"),
         (_m(T0 + 2.0, "battery_current_1", [0.1, 0.2]), "shape"),
         (_m(T0 + 0.5, "battery_current_2", 0.1), "out_of_order"),
+        (_m(T0 + 1e6, "battery_current_1", 0.1), "future"),  # and the clock stays
         (_m(T0 + 2.0, "battery_current_1", 15.0), "gated"),  # beyond 2 x the 2.8 A limit
         (_m(T0 + 2.0, "battery_voltage_1", v_ok + 5.0), "gated"),  # NIS ~ 1e5
         (_m(T0 + 2.0, "battery_voltage_1", v_ok, cov=np.array([[-1.0]])), "numerical"),
@@ -376,6 +382,7 @@ def test_every_rejection_reason_through_the_public_interface():
         np.testing.assert_array_equal(f.estimate.x, expect.x)
         np.testing.assert_array_equal(f.estimate.P, expect.P)
     # duplicate: the same sensor and time as an accepted sample; decimation: "unused"
+    f.set_clock(T0 + 13.0)
     assert f.update(_m(T0 + 3.0, "battery_voltage_1", v_ok)).accepted
     assert f.update(_m(T0 + 3.0, "battery_voltage_1", v_ok)).reason == "duplicate"
     assert f.update(_m(T0 + 4.0, "battery_voltage_1", v_ok)).reason == "unused"  # < 10 s

@@ -179,8 +179,15 @@ def _estimate_columns() -> list[Column]:
         Column(
             "sensors_suspect",
             "-",
-            K(lambda k: len(k.health)),
+            K(lambda k: sum(v == "suspect" for v in k.health.values())),
             doc="sensors the gate keeps refusing (Knowledge.health)",
+            dtype="int",
+        ),
+        Column(
+            "sensors_silent",
+            "-",
+            K(lambda k: sum(v == "silent" for v in k.health.values())),
+            doc="sensors that stopped reporting (Knowledge.health)",
             dtype="int",
         ),
     ]

@@ -76,6 +76,8 @@ from sim.models.interfaces import Measurement
 __all__ = [
     "ERROR_LABELS",
     "GYRO_ID",
+    "GYRO_SILENT_PERIODS",
+    "GYRO_SILENT_RATE_CAP_S",
     "LABELS",
     "STAR_TRACKER_PREFIX",
     "SUN_SENSOR_PREFIX",
@@ -86,6 +88,12 @@ __all__ = [
 ]
 
 GYRO_ID = "gyro"
+#: The gyro is silent when its last sample is older than this many of its periods (the
+#: knowledge source's "silent", estimation.knowledge.SILENT_AFTER_PERIODS, says the same).
+GYRO_SILENT_PERIODS = 3.0
+#: The rate error a silent gyro leaves is capped at what the largest angular acceleration
+#: reaches in this time [s] (a slew's rate: guidance accelerates for tens of seconds).
+GYRO_SILENT_RATE_CAP_S = 60.0
 STAR_TRACKER_PREFIX = "star_tracker"
 SUN_SENSOR_PREFIX = "sun_sensor_"
 
@@ -474,6 +482,21 @@ def merwe_weights(
 # --- input checks -------------------------------------------------------------------------
 
 
+def _max_angular_accel(design: Any) -> float:
+    """The largest body angular acceleration [rad/s^2] the wheels can give: every wheel at its
+    torque limit over a lower bound of the smallest principal inertia (Gershgorin's, so no
+    eigen-solver: ``min_i J_ii - sum_j!=i |J_ij|``); 0 for a design without wheels."""
+    wheels = getattr(design, "wheels", None)
+    body = getattr(design, "body", None)
+    if wheels is None or body is None:
+        return 0.0
+    J = np.asarray(body.inertia_b, dtype=float)
+    lam = min(J[i, i] - sum(abs(J[i, j]) for j in range(3) if j != i) for i in range(3))
+    if not lam > 0.0:
+        lam = float(np.min(np.diag(J)))
+    return len(wheels.axes_b) * float(wheels.max_torque_nm) / lam
+
+
 def _fail(owner: str, field: str, msg: str) -> EstimatorInputError:
     return EstimatorInputError(f"{owner}.{field}: {msg}")
 
@@ -556,6 +579,7 @@ class _AttitudeFilter(Estimator):
         *,
         omega0_b: np.ndarray | None = None,
         gyro_lsb_rad_s: float = 0.0,
+        max_angular_accel_rad_s2: float = 0.0,
         name: str | None = None,
     ) -> None:
         super().__init__(name or self.default_name, t0_s, gate_probability)
@@ -572,6 +596,18 @@ class _AttitudeFilter(Estimator):
         # i.e. an angle random walk of PSD lsb^2 T / 12.
         self._var_v = sigma_v * sigma_v + lsb * lsb * self.gyro_period_s / 12.0
         self._var_u = sigma_u * sigma_u
+        # A silent gyro (no sample for GYRO_SILENT_PERIODS periods): the held rate is no longer
+        # the body's. Its error, which this filter has no state to learn, is a random walk
+        # driven by the angular acceleration the actuators can give (variance q tau after a
+        # silence tau, q = a_max^2 T: a_max reached within each second T), capped at the rate
+        # a_max reaches in GYRO_SILENT_RATE_CAP_S; over an interval dt the attitude is then
+        # wrong by that rate error times dt (0: not modelled).
+        a_max = _scalar(
+            n, "max_angular_accel_rad_s2", max_angular_accel_rad_s2, 0.0, math.inf, False
+        )
+        self._q_alpha = a_max * a_max * 1.0
+        self._var_rate_cap = (a_max * GYRO_SILENT_RATE_CAP_S) ** 2
+        self.gyro_silence_s = GYRO_SILENT_PERIODS * self.gyro_period_s
         self.sun_fov_half_angle_rad = _scalar(
             n, "sun_fov_half_angle_rad", sun_fov_half_angle_rad, 0.0, math.pi / 2.0, True
         )
@@ -642,7 +678,7 @@ class _AttitudeFilter(Estimator):
             sun_fov_half_angle_rad,
             gate_probability,
             gyro_lsb_rad_s=getattr(gyro, "lsb_rad_s", 0.0),
-            **kwargs,
+            **{"max_angular_accel_rad_s2": _max_angular_accel(design), **kwargs},
         )
 
     # --- what the knowledge source reads -------------------------------------------------
@@ -676,6 +712,10 @@ class _AttitudeFilter(Estimator):
             return np.array(est.x[:4]), np.array(est.P)
         q, P = self._q.copy(), self._P.copy()
         self._kernel_on(q, P, np.array([t]), self._omega_m[None, :])
+        v = self._silence_var(self.t_s, t)
+        if v > 0.0:
+            for i in range(3):
+                P[i, i] += v
         return q, P
 
     def set_sun_direction_i(self, u_sun_i: np.ndarray) -> None:
@@ -738,7 +778,9 @@ class _AttitudeFilter(Estimator):
             )
         if t.size == 0:
             return 0
-        if _block_ok(t, w, self.t_s, self._last_t_by_sensor.get(GYRO_ID, -math.inf)):
+        if not self.is_future(float(t[-1])) and _block_ok(
+            t, w, self.t_s, self._last_t_by_sensor.get(GYRO_ID, -math.inf)
+        ):
             self._gyro(t, w)
             self._last_t_by_sensor[GYRO_ID] = float(t[-1])
             return t.size
@@ -751,14 +793,40 @@ class _AttitudeFilter(Estimator):
 
     def _gyro(self, t: np.ndarray, w: np.ndarray) -> None:
         tau = self.t_s - self._t_gyro_s
-        if tau > 0.0:  # extrapolated past the last gyro sample: undo that stretch, redo it
+        # Extrapolated past the last gyro sample: undo that stretch and redo it with the new
+        # rate; but not after a silence (the updates since have corrected the attitude, and
+        # the new rate says nothing of the old stretch).
+        if 0.0 < tau <= self.gyro_silence_s:
             self._q = _redo_rate(self._q, self._b, self._omega_m, w[0], tau)
         self._kernel(t, w)
         self.t_s = self._t_gyro_s = float(t[-1])
         self._omega_m = w[-1].copy()
 
     def _propagate(self, t_s: float, u: Any = None) -> None:
+        v = self._silence_var(self.t_s, t_s)
         self._kernel(np.array([t_s]), self._omega_m[None, :])
+        if v > 0.0:
+            for i in range(3):
+                self._P[i, i] += v
+
+    def _silence_var(self, t_from: float, t_to: float) -> float:
+        """The attitude variance per axis [rad^2] a silent gyro adds from ``t_from`` to
+        ``t_to`` (``__init__``): ``sigma_rate^2 dt^2``, with ``sigma_rate^2 = min(q s, cap)``
+        at ``s`` into the silence and ``dt`` the part of the interval inside it."""
+        if self._q_alpha == 0.0:
+            return 0.0
+        t0 = self._t_gyro_s + self.gyro_silence_s
+        s = t_to - t0
+        if s <= 0.0:
+            return 0.0
+        dt = t_to - max(t_from, t0)
+        return min(self._q_alpha * s, self._var_rate_cap) * dt * dt
+
+    @property
+    def gyro_silent(self) -> bool:
+        """Whether the filter is extrapolating past a silent gyro (its last sample older than
+        ``gyro_silence_s``)."""
+        return self.t_s - self._t_gyro_s > self.gyro_silence_s
 
     # --- measurement updates ----------------------------------------------------------
 

@@ -85,7 +85,11 @@ from awareness.onboard.estimation.core import (
 from sim.models import power as P
 from sim.models.power import BatteryParams
 
-__all__ = ["CoulombCountingSoC", "energy_balance_soc"]
+__all__ = ["SILENT_CURRENT_PERIODS", "CoulombCountingSoC", "energy_balance_soc"]
+
+#: A pack's held current is distrusted once it is older than this many sample periods (the
+#: knowledge source calls the sensor silent after as many: estimation.knowledge).
+SILENT_CURRENT_PERIODS = 3.0
 
 _EMPTY_NU = readonly(np.zeros(0))
 _EMPTY_S = readonly(np.zeros((0, 0)))
@@ -147,7 +151,8 @@ class _Pack:
     of the covariance ``pij``, the held current ``u`` [A] and the last voltage update's time."""
 
     __slots__ = (
-        "at_limit", "b", "p00", "p01", "p02", "p11", "p12", "p22", "t_voltage", "u", "v", "z",
+        "at_limit", "b", "p00", "p01", "p02", "p11", "p12", "p22", "t_current", "t_voltage", "u",
+        "v", "z",
     )  # fmt: skip
 
     def __init__(self, z: float, var_z: float, var_b: float, var_v: float) -> None:
@@ -156,6 +161,7 @@ class _Pack:
         self.p00, self.p11, self.p22 = var_z, var_b, var_v
         self.p01 = self.p02 = self.p12 = 0.0
         self.t_voltage = -math.inf
+        self.t_current = math.nan  # no current sample yet: the 0 A held from the start
         self.at_limit = False
 
     def mean(self) -> list[float]:
@@ -199,7 +205,12 @@ class CoulombCountingSoC(Estimator):
     largest current limit). ``capacity_ah``: overrides ``battery.capacity_ah`` (e.g. a faded
     capacity from a health estimate). The other arguments tune the voltage update (module
     docstring). Until a pack's first current sample the held current is 0 A; a current that
-    stops coming is held (zero-order hold) without extra uncertainty. Bad arguments raise
+    stops coming is held (zero-order hold), and once it is older than
+    :data:`SILENT_CURRENT_PERIODS` sample periods the held value is no longer trusted: the
+    unknown current (1-sigma ``silent_current_sigma_a``, default ``max_current_a / 2``; 0 turns
+    it off; a constant error over the silence) grows the
+    SoC variance by ``(g sigma tau)^2`` over the silence ``tau`` (``g`` = 1 / (3600 capacity)).
+    Bad arguments raise
     EstimatorInputError naming the field.
     """
 
@@ -223,6 +234,7 @@ class CoulombCountingSoC(Estimator):
         ocv_sigma_v: float = 0.0,
         polarization_sigma0_v: float = 0.05,
         max_current_a: float | None = None,
+        silent_current_sigma_a: float | None = None,
         capacity_ah: float | None = None,
         gate_probability: float | None = DEFAULT_GATE_PROBABILITY,
         name: str = "battery_soc",
@@ -262,6 +274,9 @@ class CoulombCountingSoC(Estimator):
         q_ah = battery.capacity_ah if capacity_ah is None else capacity_ah
         self.capacity_ah = pos("capacity_ah", q_ah, True)
         self._c = 1.0 / (3600.0 * self.capacity_ah)  # dSoC per A s
+        self._silence_s = SILENT_CURRENT_PERIODS * period
+        s = 0.5 * self._max_i if silent_current_sigma_a is None else silent_current_sigma_a
+        self._silent_sigma_a = pos("silent_current_sigma_a", s)
         self._eta = battery.coulombic_efficiency
         self._r0, self._r1, self._tau = battery.r_int_ohm, battery.r1_ohm, battery.tau1_s
         self._kargs = battery.kernel_args
@@ -399,6 +414,12 @@ class CoulombCountingSoC(Estimator):
         for p in self._packs:
             i = p.u - p.b
             g = self._c * (self._eta if i > 0.0 else 1.0)  # dSoC/d(charge) [1/(A s)]
+            if p.t_current == p.t_current:  # a current has come: is it silent? (class docstring)
+                t_silent = p.t_current + self._silence_s
+                s0, s1 = max(self.t_s - t_silent, 0.0), max(t_s - t_silent, 0.0)
+                if s1 > 0.0:
+                    gs = self._c * self._silent_sigma_a
+                    p.p00 += gs * gs * (s1 * s1 - s0 * s0)
             f = -g * h  # dSoC'/db
             p.z += g * i * h
             p.v = a * p.v + w * i
@@ -426,6 +447,7 @@ class CoulombCountingSoC(Estimator):
             if abs(y) > self._max_i:
                 return self.reject(m, "gated", f"implausible current {y} A (|I| > {self._max_i})")
             p.u = y
+            p.t_current = float(m.t_s)
             return Innovation(float(m.t_s), m.sensor_id, self.name, True, nu=_EMPTY_NU, S=_EMPTY_S)
         if not self.voltage_updates:
             return self.reject(m, "unused", "voltage updates are off")

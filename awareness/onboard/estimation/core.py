@@ -16,7 +16,9 @@ and the returned values are immutable snapshots:
 * :class:`Innovation`: what detection and consistency checks read: the innovation, its
   covariance, the NIS, the Gaussian log-likelihood, accepted or rejected and why.
 
-No call-order traps: ``update`` predicts by itself; a measurement earlier than the filter's time
+No call-order traps: ``update`` predicts by itself; a measurement stamped more than
+:data:`FUTURE_TOLERANCE_S` after the onboard clock (:meth:`Estimator.set_clock`: future, which
+would move the filter's clock ahead and lose every later sample), earlier than the filter's time
 (out of order), at the same time as the last one from the same sensor (duplicate), not finite,
 flagged invalid by its sensor, of the wrong size, or failing the chi-square gate is rejected: the
 filter is left as it was and the Innovation says why (:data:`REJECT_REASONS`). The covariance is
@@ -42,6 +44,7 @@ from scipy import stats
 
 __all__ = [
     "DEFAULT_GATE_PROBABILITY",
+    "FUTURE_TOLERANCE_S",
     "REJECT_REASONS",
     "Estimate",
     "Estimator",
@@ -61,12 +64,18 @@ REJECT_REASONS: tuple[str, ...] = (
     "not_finite",  # NaN or infinite value (or time)
     "invalid",  # the sensor flagged it invalid (Measurement.valid False)
     "shape",  # value of the wrong size for this filter and sensor
+    "future",  # time of validity beyond the onboard clock (Estimator.set_clock) + tolerance
     "out_of_order",  # time of validity before the filter's time
     "duplicate",  # same sensor, same time of validity as an update already processed
     "gated",  # NIS beyond the chi-square gate
     "numerical",  # the update would have left a covariance that is not positive definite
     "unused",  # a sensor this filter does not process
 )
+
+#: How far [s] a time of validity may lie after the onboard clock before the sample is refused
+#: as ``"future"``: a sample is stamped at or before the time it reaches the computer, so only a
+#: faulty time tag exceeds it; 10 ms covers the rounding of tick times (0.1 s steps).
+FUTURE_TOLERANCE_S = 0.01
 
 #: Default gate: the chi-square quantile at 1 - 1e-6 (a consistent filter gates out one good
 #: measurement in a million).
@@ -360,6 +369,9 @@ class Estimator:
             )
         self.name = name
         self.t_s = float(t0_s)
+        #: The onboard clock [s TDB] (None: not set, no future check; the knowledge source
+        #: sets it at every step, :meth:`set_clock`).
+        self.clock_s: float | None = None
         self.gate_probability = gate_probability
         self.innovations: list[Innovation] = []
         self._last_t_by_sensor: dict[str, float] = {}
@@ -441,6 +453,15 @@ class Estimator:
                 self._last_t_by_sensor[m.sensor_id] = float(m.t_s)
         self.innovations.append(rec)
         return rec
+
+    def set_clock(self, t_s: float) -> None:
+        """The onboard time now [s TDB]: a measurement stamped more than
+        :data:`FUTURE_TOLERANCE_S` after it is rejected as ``"future"`` and moves nothing."""
+        self.clock_s = float(t_s)
+
+    def is_future(self, t: float) -> bool:
+        """Whether a time of validity lies beyond the onboard clock (plus the tolerance)."""
+        return self.clock_s is not None and t > self.clock_s + FUTURE_TOLERANCE_S
 
     def uses(self, sensor_id: str) -> bool:
         """Whether this filter processes ``sensor_id`` (checked first: an unused measurement
@@ -545,6 +566,12 @@ class Estimator:
         if not m.valid:
             return self.reject(m, "invalid", "the sensor flagged the sample invalid")
         # a repeat is named as such, whether or not the filter has moved on since
+        if self.is_future(t):
+            return self.reject(
+                m,
+                "future",
+                f"t_s {t!r} is {t - self.clock_s:.6g} s after the onboard clock {self.clock_s!r}",
+            )
         if self._last_t_by_sensor.get(m.sensor_id) == t:
             return self.reject(m, "duplicate", f"a sample at t_s {t!r} was already used")
         if t < self.t_s:

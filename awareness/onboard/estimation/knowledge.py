@@ -16,7 +16,13 @@ uplinked initial knowledge only: it never sees the truth. Once per control step,
    are (a reading that is not one finite number, or flagged invalid, is ignored);
 3. returns a Knowledge at ``t_s`` with the covariances, the gyro bias, the innovation records
    of this step (for the detectors and the record) and the sensors' health: "suspect" for a
-   sensor whose last ``suspect_after_gated`` updates the chi-square gate refused.
+   sensor whose last ``suspect_after_gated`` updates the chi-square gate refused, "silent" for
+   a sensor that reports every period and has sent nothing for :data:`SILENT_AFTER_PERIODS`
+   of its periods (or control steps, if longer) plus its latency.
+
+Time is ordered here, once for every filter: each filter's onboard clock is set to ``t_s``
+(core.Estimator.set_clock), so that a sample stamped after it is refused as "future" and moves
+no filter's time (nor, for the decimated sensors, uses up a slot).
 
 The orbit filter is committed to ``t_s - lag`` at most every ``orbit_commit_s`` (``lag``: the
 largest latency of the orbit sensors, so that a camera fix that arrives late is still in
@@ -32,13 +38,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from awareness.onboard.estimation.core import Innovation, time_key
+from awareness.onboard.estimation.core import FUTURE_TOLERANCE_S, Innovation, time_key
 from awareness.onboard.knowledge import InitialKnowledge, Knowledge, OnboardConfig
 from sim.models import quaternion as Q
 from sim.models.constants import GM_SUN_M3_S2
 from sim.models.interfaces import Command, Measurement, MeasurementBlock
 
-__all__ = ["EstimatedKnowledge", "estimated_knowledge"]
+__all__ = ["SILENT_AFTER_PERIODS", "EstimatedKnowledge", "estimated_knowledge"]
+
+#: A sensor that reports every period is "silent" after this many periods (or control steps,
+#: if longer) without a sample, plus its latency.
+SILENT_AFTER_PERIODS = 3.0
 
 
 _GROUPS: dict[str, str] = {}
@@ -121,7 +131,11 @@ class EstimatedKnowledge:
         self._omega_n = 0
         self.counts: dict[str, int] = {}  # innovations by "<sensor group>:<reason or ok>"
         self._gated_in_row: dict[str, int] = {}
-        self._health: dict[str, str] = {}  # sensor -> "suspect" (module docstring)
+        self._health: dict[str, str] = {}  # sensor -> "suspect" or "silent" (module docstring)
+        self._now = float(initial.t_s)
+        self._expected = _periodic_sensors(design)  # sensor -> (period, latency) [s]
+        self._arrived: dict[str, float] = dict.fromkeys(self._expected, float(initial.t_s))
+        self._step_s = 0.0
 
     # --- the seam -------------------------------------------------------------------------
 
@@ -129,6 +143,13 @@ class EstimatedKnowledge:
         self, t_s: float, measurements: Sequence[Measurement], last_commands: Sequence[Command]
     ) -> Knowledge:
         self._book_commands(t_s, last_commands)
+        self._step_s = max(self._step_s, t_s - self._t)
+        self._now = t_s
+        for f in (self.attitude, self.orbit, self.battery):
+            set_clock = getattr(f, "set_clock", None)
+            if set_clock is not None:
+                set_clock(t_s)
+        self._note_arrivals(measurements, t_s)
         gathered = self._gather(measurements)
         if gathered is None:  # a plain sequence, or reports the column path does not take
             ordered = sorted(
@@ -143,7 +164,36 @@ class EstimatedKnowledge:
             self._route(others, gyro)
         self._commit_orbit(t_s)
         self._t = t_s
+        self._check_silence(t_s)
         return self._knowledge(t_s)
+
+    def _note_arrivals(self, measurements, t_s: float) -> None:
+        """When each sensor last reported (any sample, valid or not, arrives: it is not silent)."""
+        arrived = self._arrived
+        for x in getattr(measurements, "parts", None) or measurements:
+            if type(x) is MeasurementBlock:
+                arrived.update(dict.fromkeys(x.sensor_ids, t_s))
+            else:
+                arrived[x.sensor_id] = t_s
+
+    def _check_silence(self, t_s: float) -> None:
+        """Mark "silent" the periodic sensors that stopped reporting (module docstring), and
+        clear the mark of those that report again."""
+        health = self._health
+        for sid, (period, latency) in self._expected.items():
+            limit = SILENT_AFTER_PERIODS * max(period, self._step_s) + latency
+            if t_s - self._arrived.get(sid, t_s) > limit:
+                health[sid] = "silent"
+            elif health.get(sid) == "silent":
+                del health[sid]
+
+    @property
+    def silent(self) -> tuple[str, ...]:
+        """The sensors marked silent now."""
+        return tuple(s for s, v in self._health.items() if v == "silent")
+
+    def _future(self, t: float) -> bool:
+        return t > self._now + FUTURE_TOLERANCE_S
 
     # --- pieces ---------------------------------------------------------------------------
 
@@ -204,7 +254,8 @@ class EstimatedKnowledge:
                     if t < last_t.get(x.sensor_id, -math.inf):
                         return list(measurements)
                     last_t[x.sensor_id] = t
-                    if not self._slot(next_use, x.sensor_id, group, t, _usable(x, t)):
+                    usable = _usable(x, t) and not self._future(t)
+                    if not self._slot(next_use, x.sensor_id, group, t, usable):
                         continue
                 out.append(x)
                 continue
@@ -218,6 +269,7 @@ class EstimatedKnowledge:
                         return list(measurements)
                     last_t[sid] = t
                     usable = bool(x.valid[i]) and t > -math.inf and _finite_sum(x.values[i])
+                    usable = usable and not self._future(t)
                     if not self._slot(next_use, sid, group, t, usable):
                         continue
                 out.append(x[i])
@@ -296,7 +348,7 @@ class EstimatedKnowledge:
                     last_t[sid] = t
                     if t < next_use.get(sid, -math.inf):  # _slot refuses it, usable or not
                         continue
-                    if _usable(x, t):
+                    if _usable(x, t) and not self._future(t):
                         period = st_period if group == "star_tracker" else sun_period
                         next_use[sid] = t + period - 1e-9
                 elif group == "other":
@@ -342,7 +394,8 @@ class EstimatedKnowledge:
                     while j < n:
                         i, t = idx[j], keys[j]
                         j += 1
-                        if bool(vl[i]) and t > -math.inf and _finite_sum(values[i]):
+                        usable = bool(vl[i]) and t > -math.inf and _finite_sum(values[i])
+                        if usable and not self._future(t):
                             u = next_use[sid] = t + period - 1e-9
                             j = bisect_left(keys, u, j)
                         out.append(
@@ -433,7 +486,8 @@ class EstimatedKnowledge:
         (a sample that is invalid or not finite goes to the filter, to be rejected with its
         reason, without using up the slot)."""
         t = time_key(m)
-        return self._slot(self._next_use, m.sensor_id, group, t, _usable(m, t))
+        usable = _usable(m, t) and not self._future(t)
+        return self._slot(self._next_use, m.sensor_id, group, t, usable)
 
     def _flush_gyro(self, rows) -> None:
         """Propagate the attitude over the gyro samples handed over (``rows``: a list of
@@ -495,7 +549,8 @@ class EstimatedKnowledge:
             est = self.attitude.estimate
             self.orbit.set_attitude(self.attitude.q_i_b, est.P[:3, :3])
         t = time_key(m)
-        if m.valid and np.isfinite(np.sum(m.value)):  # what the filter will not reject outright
+        # what the filter will not reject outright (a future sample must not move its time)
+        if m.valid and np.isfinite(np.sum(m.value)) and not self._future(t):
             self._predict_orbit_to(t)  # thrust changes in between, each from its own time
         self.orbit.update(m, u=self._u(self._throttle_at(t)))
 
@@ -574,12 +629,15 @@ class EstimatedKnowledge:
         return r, v, r_sb, v_sb, est.P[:6, :6]
 
     def _knowledge(self, t_s: float) -> Knowledge:
+        # (a sample within the future tolerance may have carried the attitude just past t_s:
+        # it is read where it is)
+        t_att = max(t_s, self.attitude.t_s)
         peek = getattr(self.attitude, "peek_attitude", None)
         if peek is None:
-            att = self.attitude.peek(t_s)
+            att = self.attitude.peek(t_att)
             q, P_att = np.array(att.x[:4]), np.array(att.P)
         else:  # the same numbers, without a copy of the filter
-            q, P_att = peek(t_s)
+            q, P_att = peek(t_att)
         if self._omega_n:
             omega = self._omega_sum / self._omega_n  # the mean rate over the control period
             self._omega_sum = np.zeros(3)
@@ -635,6 +693,30 @@ class EstimatedKnowledge:
             self._gated_in_row[sid] = n
             if n >= self.estimation.suspect_after_gated:
                 self._health[sid] = "suspect"
+
+
+def _periodic_sensors(design) -> dict[str, tuple[float, float]]:
+    """The sensors that report every period whatever the geometry, with ``(period, latency)``
+    [s]: the gyro, the enabled star trackers, the sun sensors, each battery's current and
+    voltage, each wheel's tachometer (the radiometric link reports in passes and the camera when
+    the body is in view: their gaps are not silence)."""
+    ns = design.sensors
+
+    def pl(cfg) -> tuple[float, float]:
+        return float(cfg.period_s), float(getattr(cfg, "latency_s", 0.0))
+
+    out = {"gyro": pl(ns.gyro)}
+    for st in design.star_trackers:
+        if st.enabled:
+            out[st.name] = pl(getattr(ns, st.name, ns.star_tracker_1))
+    for face in design.sun_sensor_normals_b:
+        out[f"sun_sensor_{face}"] = pl(ns.sun_sensors)
+    for k in range(1, int(ns.battery_count) + 1):
+        out[f"battery_current_{k}"] = pl(ns.battery_current)
+        out[f"battery_voltage_{k}"] = pl(ns.battery_voltage)
+    for k in range(1, int(ns.wheel_count) + 1):
+        out[f"wheel_tach_{k}"] = pl(ns.wheel_tach)
+    return out
 
 
 def _reading(m: Measurement) -> float | None:
