@@ -176,3 +176,27 @@ def test_the_silent_current_growth_has_its_closed_form():
     t_silent = SILENT_CURRENT_PERIODS * 1.0  # the default 1 s current period
     extra = (c * sigma * (3600.0 - t_silent)) ** 2
     assert run(sigma) - run(0.0) == pytest.approx(extra, rel=1e-9)
+
+
+@pytest.mark.parametrize("latency_s", [1.5, 3.0])
+def test_late_attitude_samples_within_the_lag_are_used(latency_s):
+    """A star tracker whose samples reach the computer 1.5 s or 3 s after their time of validity
+    (longer than a control step): the attitude filter is committed to now - lag, so they are
+    merged in time order and used (without the hold all of them were refused as out of order),
+    and the knowledge, carried to now over the held gyro samples, stays inside its 3 sigma."""
+    from sim.scenario import with_overrides
+
+    sc = with_overrides(default_scenario(), sensors={"star_tracker_1": {"latency_s": latency_s}})
+    rec = simulate(sc, seed=3, duration_s=600.0)
+    inn = rec.innovations
+    tracker = inn["sensor_id"] == "star_tracker_1"
+    assert tracker.sum() > 500
+    assert np.mean(inn["accepted"][tracker]) > 0.99
+    assert not np.any(inn["reason"][tracker] == "out_of_order")
+    t = rec.table
+    q = np.column_stack([t[f"q_i_b_{a}"] for a in "xyzw"])
+    q_est = np.column_stack([t[f"q_i_b_est_{a}"] for a in "xyzw"])
+    err = np.array([Q.angle_between(a, b) for a, b in zip(q, q_est, strict=True)])
+    sig = np.sqrt(sum(t[f"sigma_att_b_{a}"] ** 2 for a in "xyz"))
+    settled = t["elapsed_s"] > 60.0
+    assert np.mean(err[settled] < 3.0 * sig[settled]) > 0.95

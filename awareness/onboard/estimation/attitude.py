@@ -699,12 +699,21 @@ class _AttitudeFilter(Estimator):
         bias estimate (what the filter holds over the next interval)."""
         return self._omega_m - self._b
 
-    def peek_attitude(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def peek_attitude(
+        self, t_s: float, times: np.ndarray | None = None, omega_rows: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(q_i_b, P)`` of :meth:`peek` at ``t_s`` (new arrays): the same propagation, on
         copies of the attitude and covariance, without copying the whole filter and making
         an Estimate (the knowledge source reads them at every control step). A time before
-        the filter's, or not finite, raises as :meth:`peek` does."""
+        the filter's, or not finite, raises as :meth:`peek` does. ``times``, ``omega_rows``:
+        gyro samples after the filter's time and up to ``t_s`` that it has not taken yet (held
+        back by the knowledge source's lag): the copies are carried over them first."""
         t = float(t_s)
+        if times is not None and len(times):
+            f = self._copy()
+            f.propagate_gyro_block(times, omega_rows)
+            if f.t_s <= t:
+                return f.peek_attitude(t)
         if t == self.t_s:
             return self._q.copy(), self._P.copy()
         if not (math.isfinite(t) and t > self.t_s):

@@ -24,9 +24,13 @@ Time is ordered here, once for every filter: each filter's onboard clock is set 
 (core.Estimator.set_clock), so that a sample stamped after it is refused as "future" and moves
 no filter's time (nor, for the decimated sensors, uses up a slot).
 
-The orbit filter is committed to ``t_s - lag`` at most every ``orbit_commit_s`` (``lag``: the
-largest latency of the orbit sensors, so that a camera fix that arrives late is still in
-order) and extrapolated from there to ``t_s`` for the knowledge by a second-order Taylor step in
+Late samples within a stated lag are used, not dropped: the attitude filter is committed to
+``t_s - lag`` (``lag``: the largest latency of the gyro, star trackers and sun sensors, 0 by
+default): its samples after that are held to the next step, where the ones that arrived late
+are merged in time order, and the knowledge at ``t_s`` is the filter propagated over the held
+gyro samples (:meth:`EstimatedKnowledge._knowledge`). The orbit filter is committed to
+``t_s - lag`` at most every ``orbit_commit_s`` (``lag``: the largest latency of the orbit
+sensors, so that a camera fix that arrives late is still in order) and extrapolated from there to ``t_s`` for the knowledge by a second-order Taylor step in
 the Sun's and the body's gravity (over at most ~11 s: 0.5 |da/dt| dt^3 / 3 is below a millimetre).
 """
 
@@ -117,6 +121,11 @@ class EstimatedKnowledge:
         )
         ns = design.sensors
         self._orbit_lag_s = max(ns.nav_camera.latency_s, ns.radiometric.latency_s)
+        self.attitude_lag_s = max(
+            [ns.gyro.latency_s, ns.sun_sensors.latency_s]
+            + [getattr(ns, st.name, ns.star_tracker_1).latency_s for st in design.star_trackers]
+        )
+        self._held: list[Measurement] = []  # attitude samples after the last commit
         self._orbit_commit_s = 10.0
         self._next_use: dict[str, float] = {}
         self._plans: dict[tuple, list] = {}  # a block's sensor ids -> the rows _wanted reads
@@ -150,11 +159,15 @@ class EstimatedKnowledge:
             if set_clock is not None:
                 set_clock(t_s)
         self._note_arrivals(measurements, t_s)
-        gathered = self._gather(measurements)
+        held = self.attitude_lag_s > 0.0 or self._held
+        gathered = None if held else self._gather(measurements)
         if gathered is None:  # a plain sequence, or reports the column path does not take
             ordered = sorted(
-                map(self._current_from_its_start, self._wanted(measurements)), key=_order_key
+                [*self._held, *map(self._current_from_its_start, self._wanted(measurements))],
+                key=_order_key,
             )
+            if held:
+                ordered = self._hold_attitude(ordered, t_s - self.attitude_lag_s)
             gyro = [m for m in ordered if m.sensor_id == "gyro"]
             others = [m for m in ordered if m.sensor_id != "gyro"]
             self._route(others, _GyroList(gyro))
@@ -166,6 +179,17 @@ class EstimatedKnowledge:
         self._t = t_s
         self._check_silence(t_s)
         return self._knowledge(t_s)
+
+    def _hold_attitude(self, ordered: list[Measurement], t_commit: float) -> list[Measurement]:
+        """The measurements to route now; the attitude group's after ``t_commit`` are held for
+        the next step (module docstring)."""
+        now, self._held = [], []
+        for m in ordered:
+            if _sensor_group(m.sensor_id) in _ATTITUDE and time_key(m) > t_commit:
+                self._held.append(m)
+            else:
+                now.append(m)
+        return now
 
     def _note_arrivals(self, measurements, t_s: float) -> None:
         """When each sensor last reported (any sample, valid or not, arrives: it is not silent)."""
@@ -633,7 +657,14 @@ class EstimatedKnowledge:
         # it is read where it is)
         t_att = max(t_s, self.attitude.t_s)
         peek = getattr(self.attitude, "peek_attitude", None)
-        if peek is None:
+        pending = [m for m in self._held if m.sensor_id == "gyro" and _usable(m, time_key(m))]
+        if pending:  # the held gyro samples carry a copy of the attitude to now
+            q, P_att = self.attitude.peek_attitude(
+                t_att,
+                np.array([m.t_s for m in pending]),
+                np.array([m.value for m in pending]),
+            )
+        elif peek is None:
             att = self.attitude.peek(t_att)
             q, P_att = np.array(att.x[:4]), np.array(att.P)
         else:  # the same numbers, without a copy of the filter
@@ -736,6 +767,8 @@ def _reading(m: Measurement) -> float | None:
 
 #: The sensor groups whose samples are decimated (EstimatedKnowledge._slot).
 _DECIMATED = ("star_tracker", "sun_sensor")
+#: The sensor groups of the attitude filter (held back by its lag).
+_ATTITUDE = ("gyro", "star_tracker", "sun_sensor")
 #: The kinds of EstimatedKnowledge._runs.
 _RUN_DECIMATED, _RUN_ROW = "decimated", "row"
 
