@@ -16,18 +16,49 @@ its own uplinked initial error, small-body ephemeris dispersion and sensor noise
 It draws the ANEES against time with the bands (``--figure``).
 
     python benchmarks/consistency.py [--runs 50] [--hours 2] [--every 60] [--skip 600]
-        [--attitude-filter mekf|ukf] [--orbit-filter ekf|ukf]
+        [--seed 1000] [--jobs 2] [--attitude-filter mekf|ukf] [--orbit-filter ekf|ukf]
+
+The state blocks are awareness.harness.consistency.BLOCKS (each filter whole, and the
+attitude, gyro bias, spacecraft, small body, relative orbit and SoC on their own). ``--jobs``
+splits the seeds among worker processes (the samples are the same as in one process).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import time
 
 import numpy as np
 
-from awareness.harness.consistency import consistency_report, probe_runs
+from awareness.harness.consistency import ConsistencySamples, consistency_report, probe_runs
 from sim.scenario import default_scenario, with_overrides
+
+
+def _probe(args: tuple) -> ConsistencySamples:
+    scenario, seeds, duration_s, every_s, skip_s = args
+    return probe_runs(scenario, seeds, duration_s, every_s=every_s, skip_s=skip_s)
+
+
+def probe_in_parallel(scenario, seeds, duration_s, every_s, skip_s, jobs) -> ConsistencySamples:
+    """probe_runs over ``seeds`` split among ``jobs`` processes, the samples in seed order."""
+    seeds = list(seeds)
+    if jobs <= 1 or len(seeds) < 2:
+        return probe_runs(scenario, seeds, duration_s, every_s=every_s, skip_s=skip_s)
+    chunks = [seeds[i::jobs] for i in range(jobs)]
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(jobs) as pool:
+        parts = pool.map(_probe, [(scenario, c, duration_s, every_s, skip_s) for c in chunks])
+    order = np.argsort([s for c in chunks for s in c], kind="stable")
+    errors = {n: np.concatenate([p.errors[n] for p in parts])[order] for n in parts[0].errors}
+    covs = {n: np.concatenate([p.covs[n] for p in parts])[order] for n in parts[0].covs}
+    logs = [log for p in parts for log in p.innovations]
+    return ConsistencySamples(
+        elapsed_s=parts[0].elapsed_s,
+        errors=errors,
+        covs=covs,
+        innovations=[logs[i] for i in order],
+    )
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -37,6 +68,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--every", type=float, default=60.0, help="sample period [s]")
     p.add_argument("--skip", type=float, default=600.0, help="start sampling after [s]")
     p.add_argument("--seed", type=int, default=1000, help="first seed")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument("--figure", default="consistency.png")
     p.add_argument("--attitude-filter", choices=("mekf", "ukf"), default="mekf")
     p.add_argument("--orbit-filter", choices=("ekf", "ukf"), default="ekf")
@@ -46,12 +78,15 @@ def main(argv: list[str] | None = None) -> dict:
         estimation={"attitude_filter": args.attitude_filter, "orbit_filter": args.orbit_filter},
     )
     t0 = time.perf_counter()
-    samples = probe_runs(
+    if args.runs < 2 or args.jobs < 1:
+        raise SystemExit("--runs must be >= 2 and --jobs >= 1")
+    samples = probe_in_parallel(
         scenario,
         range(args.seed, args.seed + args.runs),
         3600.0 * args.hours,
-        every_s=args.every,
-        skip_s=args.skip,
+        args.every,
+        args.skip,
+        args.jobs,
     )
     wall = time.perf_counter() - t0
     rep = consistency_report(samples)
@@ -63,7 +98,7 @@ def main(argv: list[str] | None = None) -> dict:
     for name, f in rep["filters"].items():
         b, pb = f["band"], f["pooled_band"]
         print(
-            f"  {name:9s} dim {f['dim']}: ANEES {f['anees']:.3f} (pooled 95 % band "
+            f"  {name:13s} dim {f['dim']:2d}: ANEES {f['anees']:.3f} (pooled 95 % band "
             f"[{pb.lo:.3f}, {pb.hi:.3f}]); per-time ANEES inside [{b.lo:.3f}, {b.hi:.3f}] at "
             f"{100 * f['inside_fraction']:.0f} % of {f['anees_t'].size} times"
         )

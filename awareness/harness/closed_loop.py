@@ -177,6 +177,13 @@ def _estimate_columns() -> list[Column]:
         Column("soc_sigma", "-", K(lambda k: k.soc_sigma)),
         Column("mass_est_kg", "kg", K(lambda k: k.mass_kg)),
         Column(
+            "cn0_offset_est_db",
+            "dB",
+            K(lambda k: k.cn0_offset_db),
+            doc="the link's learned C/N0 offset (measured less predicted)",
+        ),
+        Column("cn0_offset_sigma_db", "dB", K(lambda k: k.cn0_offset_sigma_db)),
+        Column(
             "sensors_suspect",
             "-",
             K(lambda k: sum(v == "suspect" for v in k.health.values())),

@@ -24,6 +24,7 @@ from scipy import stats
 from sim.models import quaternion as Q
 
 __all__ = [
+    "BLOCKS",
     "Band",
     "ConsistencySamples",
     "anees_band",
@@ -74,19 +75,44 @@ class ConsistencySamples:
     innovations: list[dict] = field(default_factory=list)
 
 
+#: The state blocks :func:`probe_runs` samples (name -> dimension): each filter whole, and
+#: each part of it that a detector or the executive reads on its own.
+BLOCKS = {
+    "attitude+bias": 6,  # the attitude filter: [dtheta_b, gyro bias]
+    "attitude": 3,
+    "gyro_bias": 3,
+    "orbit": 12,  # the orbit filter: spacecraft and small body, heliocentric
+    "spacecraft": 6,
+    "small_body": 6,
+    "relative": 6,  # spacecraft from the small body: what the approach flies on
+    "soc": 1,  # the packs' mean state of charge
+}
+
+
 def _errors(run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Each filter's error (truth minus estimate, in the filter's error coordinates) and its
-    covariance, at the run's current time (a control step)."""
+    """Each state block's error (truth minus estimate, in the filter's error coordinates) and
+    its covariance, at the run's current time (a control step). The orbit blocks read the orbit
+    filter's full covariance (the Knowledge carries the spacecraft's 6 x 6 only); it is the
+    filter's at its own time, at most the camera's latency plus 10 s behind."""
     k = run.onboard.fsw.last_knowledge
     st = run.world.state
     b_true = run.sensors.components["gyro"].bias_rad_s
     # Attitude: q_true = q_hat (x) exp(dtheta_b) (the MEKF's error definition), bias error.
     e_att = np.concatenate([Q.error_rotvec(k.q_i_b, st.q_i_b), b_true - k.gyro_bias_rad_s])
-    e_orb = np.concatenate([st.r_sc_sun_i - k.r_sc_sun_i, st.v_sc_sun_i - k.v_sc_sun_i])
+    e_sc = np.concatenate([st.r_sc_sun_i - k.r_sc_sun_i, st.v_sc_sun_i - k.v_sc_sun_i])
+    e_sb = np.concatenate([st.r_sb_sun_i - k.r_sb_sun_i, st.v_sb_sun_i - k.v_sb_sun_i])
+    P = np.asarray(run.onboard.fsw.knowledge.orbit.estimate.P)
+    P_sc, P_sb, P_x = P[:6, :6], P[6:12, 6:12], P[:6, 6:12]
+    P_att = k.P_attitude
     e_soc = np.array([float(np.mean(st.battery_soc)) - k.soc])
     return {
-        "attitude": (e_att, k.P_attitude),
-        "orbit": (e_orb, k.P_orbit),
+        "attitude+bias": (e_att, P_att),
+        "attitude": (e_att[:3], P_att[:3, :3]),
+        "gyro_bias": (e_att[3:], P_att[3:, 3:]),
+        "orbit": (np.concatenate([e_sc, e_sb]), P[:12, :12]),
+        "spacecraft": (e_sc, P_sc),
+        "small_body": (e_sb, P_sb),
+        "relative": (e_sc - e_sb, P_sc + P_sb - P_x - P_x.T),
         "soc": (e_soc, np.array([[k.soc_sigma**2]])),
     }
 

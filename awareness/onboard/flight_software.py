@@ -402,6 +402,8 @@ class FlightSoftware:
             Q.rotate_inverse(k.q_i_b, to_earth / range_m),
             method="unscented",
         )
+        if k.cn0_offset_db is not None:  # the link as learned from the measured C/N0
+            dist = L.with_learned_offset(dist, k.cn0_offset_db, k.cn0_offset_sigma_db)
         plan = L.plan_downlink_rate(
             dist,
             d.link,

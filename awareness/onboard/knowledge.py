@@ -49,6 +49,10 @@ class Knowledge:
     health: Mapping[str, str] = field(default_factory=dict)
     #: the innovation records of this update (awareness.onboard.estimation.core.Innovation)
     innovations: tuple = ()
+    #: the link's learned C/N0 offset [dB] (measured less predicted) and its 1-sigma
+    #: (awareness.onboard.estimation.link.Cn0OffsetFilter); None without the filter
+    cn0_offset_db: float | None = None
+    cn0_offset_sigma_db: float | None = None
 
     @property
     def r_sc_sb_i(self) -> np.ndarray:
@@ -64,7 +68,7 @@ def _trusted_constructor():
     dataclass's generated ``__init__`` costs some 2 us more, through ``object.__setattr__``
     per field; the perfect source makes a Knowledge at every control step)."""
     (s_t, s_src, s_q, s_w, s_ws, s_r, s_v, s_rsb, s_vsb, s_re, s_soc, s_m, s_d, s_p, s_b,
-     s_pa, s_po, s_ss, s_h, s_inn) = (
+     s_pa, s_po, s_ss, s_h, s_inn, s_co, s_cs) = (
         Knowledge.__dict__[name].__set__ for name in Knowledge.__dataclass_fields__
     )  # fmt: skip
     new = object.__new__
@@ -93,6 +97,7 @@ def _trusted_constructor():
         s_rsb(k, r_sb_sun_i), s_vsb(k, v_sb_sun_i), s_re(k, r_earth_sun_i), s_soc(k, soc)
         s_m(k, mass_kg), s_d(k, data_stored_bytes), s_p(k, sep_propellant_kg)
         s_b(k, None), s_pa(k, None), s_po(k, None), s_ss(k, None), s_h(k, {}), s_inn(k, ())
+        s_co(k, None), s_cs(k, None)
         return k
 
     return trusted

@@ -95,6 +95,8 @@ def _group_of(sensor_id: str) -> str:
         return "wheel_tach"
     if sensor_id == "data_stored":
         return "data_stored"
+    if sensor_id == "downlink_cn0":
+        return "link"
     return "other"
 
 
@@ -108,13 +110,15 @@ class EstimatedKnowledge:
     """
 
     def __init__(
-        self, design, estimation, initial: InitialKnowledge, attitude, orbit, battery
+        self, design, estimation, initial: InitialKnowledge, attitude, orbit, battery, link=None
     ) -> None:
         self.design = design
         self.estimation = estimation
         self.attitude = attitude
         self.orbit = orbit
         self.battery = battery
+        #: the link's C/N0 offset (estimation.link.Cn0OffsetFilter), or None
+        self.link = link
         self.label = (
             f"estimated ({type(attitude).__name__}, {type(orbit).__name__}, "
             f"{type(battery).__name__})"
@@ -154,7 +158,7 @@ class EstimatedKnowledge:
         self._book_commands(t_s, last_commands)
         self._step_s = max(self._step_s, t_s - self._t)
         self._now = t_s
-        for f in (self.attitude, self.orbit, self.battery):
+        for f in (self.attitude, self.orbit, self.battery, self.link):
             set_clock = getattr(f, "set_clock", None)
             if set_clock is not None:
                 set_clock(t_s)
@@ -252,6 +256,8 @@ class EstimatedKnowledge:
                 v = _reading(m)
                 if v is not None:
                     self._data_stored = v
+            elif group == "link" and self.link is not None:
+                self._update_link(m)
         self._flush_gyro(gyro.take(math.inf))
 
     def _wanted(self, measurements) -> list[Measurement]:
@@ -578,6 +584,25 @@ class EstimatedKnowledge:
             self._predict_orbit_to(t)  # thrust changes in between, each from its own time
         self.orbit.update(m, u=self._u(self._throttle_at(t)))
 
+    def _update_link(self, m: Measurement) -> None:
+        """The C/N0 offset on a downlink C/N0 sample: the model's prediction at the estimated
+        range and pointing (the attitude filter's now, the orbit filter's position carried to
+        the sample's time) set first (estimation.link.Cn0OffsetFilter)."""
+        from awareness.onboard.estimation import link as L
+
+        t = time_key(m)
+        if math.isfinite(t) and not self._future(t):
+            r, _, _, _, _ = self._orbit_at(t)
+            to_earth = self.design.ephemeris.r_earth_sun_i(t) - r
+            range_m = float(np.sqrt(to_earth @ to_earth))
+            P_att = np.asarray(self.attitude.estimate.P)[:3, :3]
+            target_b = Q.rotate_inverse(self.attitude.q_i_b, to_earth / range_m)
+            d = self.design
+            dist = L.cn0_distribution(d.link, range_m, P_att, d.antenna.boresight_b, target_b)
+            var = max(dist.std_dbhz**2 - L.LinkUncertainty().var_db2, 0.0)
+            self.link.set_prediction(dist.mean_dbhz, var)
+        self.link.update(m)
+
     def _commit_orbit(self, t_s: float) -> None:
         t_commit = t_s - self._orbit_lag_s
         if t_commit - self.orbit.t_s >= self._orbit_commit_s:
@@ -680,6 +705,7 @@ class EstimatedKnowledge:
             *self.attitude.drain(),
             *self.orbit.drain(),
             *self.battery.drain(),
+            *(self.link.drain() if self.link is not None else ()),
         ]
         counts = self.counts
         for rec in innovations:
@@ -707,6 +733,8 @@ class EstimatedKnowledge:
             soc_sigma=self.battery.mean_soc_sigma,
             innovations=tuple(innovations),
             health=dict(self._health),
+            cn0_offset_db=self.link.offset_db if self.link is not None else None,
+            cn0_offset_sigma_db=self.link.sigma_db if self.link is not None else None,
         )
 
     def _track_gating(self, rec: Innovation) -> None:
@@ -959,4 +987,7 @@ def estimated_knowledge(design, config: OnboardConfig, initial: InitialKnowledge
         resistance_rel_sigma=est.battery_resistance_rel_sigma,
         gate_probability=gate,
     )
-    return EstimatedKnowledge(design, est, initial, attitude, orbit, battery)
+    from awareness.onboard.estimation.link import Cn0OffsetFilter
+
+    link = Cn0OffsetFilter(t0_s, gate_probability=gate)
+    return EstimatedKnowledge(design, est, initial, attitude, orbit, battery, link)

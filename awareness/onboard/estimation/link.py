@@ -79,6 +79,7 @@ acknowledgements) without using (*); the tests check the two agree.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -88,13 +89,16 @@ from filterpy.kalman import JulierSigmaPoints
 from scipy import stats
 from scipy.special import ndtr, ndtri
 
+from awareness.onboard.estimation.core import DEFAULT_GATE_PROBABILITY, Estimator, Innovation
 from sim.models import comms as C
 from sim.models import portable
 from sim.models.constants import C_M_S
 
 __all__ = [
+    "CN0_OFFSET_PSD_DB2_S",
     "METHODS",
     "Cn0Distribution",
+    "Cn0OffsetFilter",
     "GbnResult",
     "LinkUncertainty",
     "RatePlan",
@@ -109,6 +113,7 @@ __all__ = [
     "plan_downlink_rate",
     "round_trip_light_time_s",
     "simulate_go_back_n",
+    "with_learned_offset",
 ]
 
 #: The ways of pushing the uncertainty through (see the module docstring).
@@ -803,3 +808,101 @@ def simulate_go_back_n(
         efficiency_stderr=float(batches.std(ddof=1) / math.sqrt(n_batches)),
         n_batches=n_batches,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# The link learns: the C/N0 offset from the downlink's measured C/N0
+# --------------------------------------------------------------------------------------------
+
+#: Drift of the link's C/N0 offset: a random walk of PSD (0.1 dB)^2 per hour (assumed: the
+#: amplifier's ageing and temperature and the station's G/T move by tenths of a dB over hours).
+CN0_OFFSET_PSD_DB2_S = 0.1**2 / 3600.0
+
+
+class Cn0OffsetFilter(Estimator):
+    """The link's C/N0 offset ``b`` [dB]: the measured C/N0 (sensor ``downlink_cn0``, its first
+    component) less the model's prediction (eq:carrier-to-noise on the design link at the
+    estimated range, with the pointing loss at the estimated off-boresight angle:
+    :func:`cn0_distribution`, "linear"). A scalar Kalman filter on ``b``: a random walk
+    (:data:`CN0_OFFSET_PSD_DB2_S`), prior ``N(0, sigma0_db^2)`` with ``sigma0_db`` the link's
+    uncertain figures together (:class:`LinkUncertainty`: what ``b`` stands for); each update's
+    noise is the sensor's plus the prediction's own (the attitude covariance through the
+    pointing loss). A transmitter power drop, a mispointed antenna or a noisier receiver shows as
+    ``b`` leaving 0 by more than its sigma: a fault parameter the detectors can test, and the
+    downlink planner flies on the learned ``b`` instead of the prior figures.
+
+    The knowledge source sets the prediction (:meth:`set_prediction`) before each update."""
+
+    labels = ("cn0_offset_db",)
+
+    def __init__(
+        self,
+        t0_s: float,
+        sigma0_db: float | None = None,
+        psd_db2_s: float = CN0_OFFSET_PSD_DB2_S,
+        gate_probability: float | None = DEFAULT_GATE_PROBABILITY,
+        name: str = "link_cn0_offset",
+    ) -> None:
+        super().__init__(name, t0_s, gate_probability)
+        s0 = math.sqrt(LinkUncertainty().var_db2) if sigma0_db is None else sigma0_db
+        self._b = 0.0
+        self._P = _positive("sigma0_db", s0) ** 2
+        self._q = _nonnegative("psd_db2_s", psd_db2_s)
+        self._pred: tuple[float, float] | None = None
+
+    @property
+    def offset_db(self) -> float:
+        return self._b
+
+    @property
+    def sigma_db(self) -> float:
+        return math.sqrt(self._P)
+
+    def set_prediction(self, cn0_dbhz: float, var_db2: float) -> None:
+        """The model's C/N0 [dB-Hz] for the next ``downlink_cn0`` sample, and its variance
+        [dB^2] from the attitude uncertainty (not the link figures: ``b`` holds those)."""
+        self._pred = (_real("cn0_dbhz", cn0_dbhz), _nonnegative("var_db2", var_db2))
+
+    def uses(self, sensor_id: str) -> bool:
+        return sensor_id == "downlink_cn0"
+
+    def _propagate(self, t_s: float, u=None) -> None:
+        self._P += self._q * (t_s - self.t_s)
+
+    def _update(self, m) -> Innovation:
+        value = np.asarray(m.value, dtype=float)
+        if value.shape != (2,):
+            return self.reject(m, "shape", f"value of shape {value.shape}, expected (2,)")
+        if self._pred is None:
+            return self.reject(m, "unused", "no C/N0 prediction was set")
+        cn0, var = self._pred
+        R = float(np.asarray(m.cov, dtype=float)[0, 0]) + var
+        nu = float(value[0]) - (cn0 + self._b)
+        rec, dx, P_new = self.kalman_update(
+            m, np.array([[self._P]]), np.array([nu]), np.array([[1.0]]), np.array([[R]])
+        )
+        if dx is not None:
+            self._b += float(dx[0])
+            self._P = float(P_new[0, 0])
+        return rec
+
+    def _mean(self) -> np.ndarray:
+        return np.array([self._b])
+
+    def _cov(self) -> np.ndarray:
+        return np.array([[self._P]])
+
+    def _copy(self) -> Cn0OffsetFilter:
+        c = copy.copy(self)
+        c.innovations = []
+        c._last_t_by_sensor = dict(self._last_t_by_sensor)
+        return c
+
+
+def with_learned_offset(
+    dist: Cn0Distribution, offset_db: float, sigma_db: float
+) -> Cn0Distribution:
+    """``dist`` (made with the prior :class:`LinkUncertainty`) with its mean moved by a learned
+    offset and the prior figures' variance replaced by the offset's (Gaussian)."""
+    var = max(dist.std_dbhz**2 - LinkUncertainty().var_db2, 0.0) + sigma_db**2
+    return Cn0Distribution.gaussian(dist.mean_dbhz + offset_db, math.sqrt(var))
