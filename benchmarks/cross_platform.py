@@ -14,30 +14,16 @@ cannot run).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
+from awareness.harness.platform import forced_variants, run_in_child
 from sim.scenario import parse_duration_s
 
-ROOT = Path(__file__).resolve().parent.parent
 CASES = {
     "truth": {"knowledge": None, "with_sensors": False},
     "perfect": {"knowledge": "perfect"},
     "estimated": {"knowledge": "estimated"},
-}
-VARIANTS = {
-    "own": {},
-    "openblas-sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge"},
-    "openblas-prescott+numpy-baseline": {
-        "OPENBLAS_CORETYPE": "Prescott",
-        "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR",
-    },
 }
 #: Column prefixes reported (the largest absolute difference among the columns of each).
 SHOWN = {
@@ -51,31 +37,13 @@ SHOWN = {
     "q_i_b_est_": "",
 }
 
-_CHILD = """
-import json, sys
-import numpy as np
-from awareness.harness.runner import simulate
-from sim.scenario import default_scenario, undispersed
-kw = json.loads(sys.argv[1])
-rec = simulate(undispersed(default_scenario()), duration_s=kw.pop("duration_s"), **kw)
-np.savez(sys.argv[2], **rec.table)
-"""
 
-
-def run(case: str, duration_s: float, env: dict[str, str], out: Path) -> dict[str, np.ndarray]:
-    args = json.dumps({"duration_s": duration_s, **CASES[case]})
-    full = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE",)} | env
-    proc = subprocess.run(
-        [sys.executable, "-c", _CHILD, args, str(out)],
-        env=full,
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    if proc.returncode != 0:
-        raise SystemExit(f"{case} under {env}: the run failed:\n{proc.stderr[-2000:]}")
-    data = np.load(out)
-    return {k: data[k] for k in data.files}
+def run(case: str, duration_s: float, env: dict[str, str]) -> dict[str, np.ndarray]:
+    try:
+        table, _ = run_in_child(env, duration_s=duration_s, **CASES[case])
+    except RuntimeError as exc:
+        raise SystemExit(f"{case}: {exc}") from None
+    return table
 
 
 def compare(a: dict, b: dict) -> tuple[int, dict[str, float]]:
@@ -99,20 +67,18 @@ def main(argv: list[str] | None = None) -> None:
     if bad:
         raise SystemExit(f"--cases: unknown {bad}; choose among {sorted(CASES)}")
     print(f"{duration_s / 3600:g} h of the default scenario (undispersed), each variant in a child")
-    with tempfile.TemporaryDirectory() as tmp:
-        for case in cases:
-            own = run(case, duration_s, VARIANTS["own"], Path(tmp) / f"{case}_own.npz")
-            for name, env in VARIANTS.items():
-                if name == "own":
-                    continue
-                other = run(case, duration_s, env, Path(tmp) / f"{case}_{name}.npz")
-                n, worst = compare(own, other)
-                shown = ", ".join(
-                    f"{k.rstrip('_')} {v:.2g} {SHOWN[k]}".rstrip() for k, v in worst.items()
-                )
-                print(
-                    f"  {case:9s} {name:34s} {n:3d}/{len(own)} columns differ; max |diff|: {shown}"
-                )
+    variants = forced_variants()
+    if not variants:
+        raise SystemExit("no other OpenBLAS kernels or numpy dispatch level to force here")
+    for case in cases:
+        own = run(case, duration_s, {})
+        for name, env in variants.items():
+            other = run(case, duration_s, env)
+            n, worst = compare(own, other)
+            shown = ", ".join(
+                f"{k.rstrip('_')} {v:.2g} {SHOWN[k]}".rstrip() for k, v in worst.items()
+            )
+            print(f"  {case:9s} {name:34s} {n:3d}/{len(own)} columns differ; max |diff|: {shown}")
 
 
 if __name__ == "__main__":

@@ -20,11 +20,8 @@ from __future__ import annotations
 
 import ast
 import functools
-import json
 import math
 import os
-import platform
-import subprocess
 import sys
 from pathlib import Path
 
@@ -34,7 +31,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from awareness.harness.platform import numpy_cpu_level, platform_info
+from awareness.harness.platform import forced_variants, platform_info, run_in_child
 from awareness.harness.runner import simulate
 from sim.models import portable
 from sim.scenario import default_scenario, undispersed
@@ -142,35 +139,6 @@ def test_elementwise_functions_are_libm():
 CASES = {"truth": {"knowledge": None, "with_sensors": False}, "perfect": {"knowledge": "perfect"}}
 DURATION_S = 1800.0
 
-_CHILD = """
-import json, sys
-import numpy as np
-from awareness.harness.platform import platform_info
-from awareness.harness.runner import simulate
-from sim.scenario import default_scenario, undispersed
-kw = json.loads(sys.argv[1])
-rec = simulate(undispersed(default_scenario()), duration_s=kw.pop("duration_s"), **kw)
-np.savez(sys.argv[2], **rec.table)
-print(json.dumps(platform_info()))
-"""
-
-
-def _forced_variants() -> dict[str, dict[str, str]]:
-    """Environments that send numpy's BLAS and its ufuncs down other code paths than this
-    machine's own (x86-64: other OpenBLAS kernels; numpy's dispatch at its baseline)."""
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-
-    numpy_down = {}
-    if numpy_cpu_level() != "baseline":
-        found = " ".join(t for t in __cpu_dispatch__ if __cpu_features__.get(t))
-        numpy_down = {"NPY_DISABLE_CPU_FEATURES": found}
-    if platform.machine() not in ("x86_64", "AMD64"):
-        return {"numpy-baseline": numpy_down} if numpy_down else {}
-    return {  # Prescott: SSE3 kernels, no FMA; Sandybridge: AVX, no FMA (this machine: FMA)
-        "openblas-prescott+numpy-baseline": {"OPENBLAS_CORETYPE": "Prescott", **numpy_down},
-        "openblas-sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge"},
-    }
-
 
 @functools.cache
 def _here(case: str) -> dict[str, np.ndarray]:
@@ -179,37 +147,23 @@ def _here(case: str) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("variant", sorted(_forced_variants()) or ["none"])
+@pytest.mark.parametrize("variant", sorted(forced_variants()) or ["none"])
 def test_records_are_bit_identical_with_the_cpu_specific_paths_forced_down(variant, tmp_path):
-    variants = _forced_variants()
+    variants = forced_variants()
     if variant not in variants:
         pytest.skip("no other OpenBLAS kernels or numpy dispatch level to force on this machine")
     if variants[variant].get("OPENBLAS_CORETYPE") == os.environ.get("OPENBLAS_CORETYPE"):
         pytest.skip(f"this process already runs {variant}'s kernels")
-    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE",)}
-    env |= variants[variant]
     for case, kw in CASES.items():
-        out = tmp_path / f"{case}.npz"
-        args = json.dumps({"duration_s": DURATION_S, **kw})
-        proc = subprocess.run(
-            [sys.executable, "-c", _CHILD, args, str(out)],
-            env=env,
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
-        assert proc.returncode == 0, proc.stderr[-3000:]
-        child = json.loads(proc.stdout.strip().splitlines()[-1])
+        theirs, child = run_in_child(variants[variant], timeout_s=600, duration_s=DURATION_S, **kw)
         # The child did run on other code paths (else this test would prove nothing).
         if "OPENBLAS_CORETYPE" in variants[variant]:  # (OpenBLAS may name it otherwise)
             assert child["openblas_core"] != platform_info()["openblas_core"]
         if "NPY_DISABLE_CPU_FEATURES" in variants[variant]:
             assert child["numpy_cpu_level"] == "baseline"
         assert child["bits_key"] != platform_info()["bits_key"]
-        theirs = np.load(out)
         ours = _here(case)
-        assert set(theirs.files) == set(ours)
+        assert set(theirs) == set(ours)
         differ = [k for k in ours if not np.array_equal(ours[k], theirs[k], equal_nan=True)]
         assert not differ, f"{case}: {len(differ)} columns differ under {variant}: {differ[:8]}"
 

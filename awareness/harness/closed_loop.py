@@ -183,21 +183,19 @@ def _estimate_columns() -> list[Column]:
             doc="the link's learned C/N0 offset (measured less predicted)",
         ),
         Column("cn0_offset_sigma_db", "dB", K(lambda k: k.cn0_offset_sigma_db)),
-        Column(
-            "sensors_suspect",
-            "-",
-            K(lambda k: sum(v == "suspect" for v in k.health.values())),
-            doc="sensors the gate keeps refusing (Knowledge.health)",
-            dtype="int",
-        ),
-        Column(
-            "sensors_silent",
-            "-",
-            K(lambda k: sum(v == "silent" for v in k.health.values())),
-            doc="sensors that stopped reporting (Knowledge.health)",
-            dtype="int",
+        *(
+            Column(f"sensors_{status}", "-", K(_health_count(status)), doc=doc, dtype="int")
+            for status, doc in (
+                ("suspect", "sensors the gate keeps refusing (Knowledge.health)"),
+                ("silent", "sensors that stopped reporting (Knowledge.health)"),
+            )
         ),
     ]
+
+
+def _health_count(status: str):
+    """How many sensors ``Knowledge.health`` marks ``status`` (a column getter)."""
+    return lambda k: sum(v == status for v in k.health.values())
 
 
 class InnovationLog:

@@ -130,4 +130,78 @@ def platform_info() -> dict[str, Any]:
     return info
 
 
-__all__ = ["BITS", "OVERRIDES", "numpy_cpu_level", "openblas_core", "platform_info"]
+__all__ = [
+    "BITS",
+    "OVERRIDES",
+    "forced_variants",
+    "numpy_cpu_level",
+    "openblas_core",
+    "platform_info",
+    "run_in_child",
+]
+
+
+# --- other CPUs' code paths on this machine -------------------------------------------------
+
+
+def forced_variants() -> dict[str, dict[str, str]]:
+    """Environments that send numpy's BLAS and its ufuncs down other code paths than this
+    machine's own: on x86-64 OpenBLAS's Prescott kernels (SSE3, no FMA) with numpy's dispatch
+    at its baseline (every dispatch target this CPU has disabled), and its Sandybridge kernels
+    (AVX, no FMA); elsewhere numpy's baseline only. What a machine with other kernels (AVX-512's,
+    say) changes, these change too, wherever the code reaches BLAS or a dispatched function."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    numpy_down = {}
+    if numpy_cpu_level() != "baseline":
+        found = " ".join(t for t in __cpu_dispatch__ if __cpu_features__.get(t))
+        numpy_down = {"NPY_DISABLE_CPU_FEATURES": found}
+    if _platform.machine() not in ("x86_64", "AMD64"):
+        return {"numpy-baseline": numpy_down} if numpy_down else {}
+    return {
+        "openblas-prescott+numpy-baseline": {"OPENBLAS_CORETYPE": "Prescott", **numpy_down},
+        "openblas-sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge"},
+    }
+
+
+_CHILD = """
+import json, sys
+import numpy as np
+from awareness.harness.platform import platform_info
+from awareness.harness.runner import simulate
+from sim.scenario import default_scenario, undispersed
+kw = json.loads(sys.argv[1])
+rec = simulate(undispersed(default_scenario()), **kw)
+np.savez(sys.argv[2], **rec.table)
+print(json.dumps(platform_info()))
+"""
+
+
+def run_in_child(
+    env: dict[str, str], timeout_s: float | None = None, **simulate_kw: Any
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """``simulate(undispersed(default_scenario()), **simulate_kw)`` in a child process whose
+    environment is this one's (without ``OPENBLAS_CORETYPE``) updated by ``env``: the record's
+    table and the child's :func:`platform_info`. ``simulate_kw`` must be JSON (``duration_s``,
+    ``knowledge`` as a name, ``with_sensors``, ``seed``). RuntimeError with the child's error
+    output if it fails."""
+    import subprocess
+    import tempfile
+
+    full = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"} | dict(env)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "table.npz")
+        proc = subprocess.run(
+            [sys.executable, "-c", _CHILD, json.dumps(simulate_kw), out],
+            env=full,
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(f"the child run under {env} failed:\n{proc.stderr[-3000:]}")
+        data = np.load(out)
+        table = {k: data[k] for k in data.files}
+    return table, json.loads(proc.stdout.strip().splitlines()[-1])
