@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     bad = [c for c in cases if c not in CASES]
     if bad:
         raise SystemExit(f"--cases: unknown {bad}; choose among {sorted(CASES)}")
-    print(f"{duration_s / 3600:g} h of the default scenario (undispersed), each variant in a child")
+    print(f"{a.duration} of the default scenario (undispersed), each variant in a child")
     variants = forced_variants()
     if not variants:
         raise SystemExit("no other OpenBLAS kernels or numpy dispatch level to force here")

@@ -8,8 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import stats
 
-from awareness.harness.consistency import anees_band, consistency_report, nees, probe_runs
+from awareness.harness.consistency import (
+    BLOCKS,
+    anees_band,
+    consistency_report,
+    nees,
+    probe_runs,
+)
 from sim.scenario import default_scenario
 
 
@@ -40,16 +47,56 @@ def test_nees_of_consistent_gaussian_samples_is_inside_the_band():
     assert not anees_band(40, 6).contains(2.0 * v.mean())  # twice too confident: outside
 
 
+#: The streams whose mean NIS is known to fall outside its band, and on which side: the
+#: evidence of benchmarks/consistency.py (README, "Consistency"). Each is asserted to be still
+#: there, so that mending it fails this test and moves it into the consistent set.
+KNOWN_OFF_BAND = {
+    "battery_voltage": "conservative",  # a resistance-error allowance the truth does not need
+}
+
+
+@pytest.fixture(scope="module")
+def small_monte_carlo():
+    """Eight seeded 40-minute closed loops on estimates (the full size is the benchmark's),
+    sampled every 60 s after the first 10 min: 30 times."""
+    samples = probe_runs(default_scenario(), range(2000, 2008), 2400.0, every_s=60.0, skip_s=600.0)
+    return consistency_report(samples, probability=0.95)
+
+
+def _fewest_inside(n_times: int, p_outside: float = 0.05, alpha: float = 1e-3) -> int:
+    """The fewest of ``n_times`` per-time ANEES values a consistent filter leaves inside their
+    95 % band, at the ``alpha`` level: n minus the binomial(n, 0.05) quantile at 1 - alpha (the
+    times taken as independent; correlated times only make the count vary more)."""
+    return n_times - int(stats.binom.ppf(1.0 - alpha, n_times, p_outside))
+
+
 @pytest.mark.slow
-def test_closed_loop_filters_are_consistent_in_a_small_monte_carlo():
-    """Four seeded 40-minute runs (the full size is the benchmark's): each filter's ANEES over
-    the runs lies in the 99 % band at most sample times, and the star tracker's NIS (thousands
-    of updates, the sharpest test) in its 99 % band."""
-    samples = probe_runs(default_scenario(), range(2000, 2004), 2400.0, every_s=120.0, skip_s=600.0)
-    rep = consistency_report(samples, probability=0.99)
-    for name in ("attitude", "orbit", "soc"):
-        f = rep["filters"][name]
-        assert f["inside_fraction"] >= 0.8, (name, f["anees_t"])
-        assert np.all(np.isfinite(f["anees_t"]))
-    st = rep["nis"]["star_tracker"]
-    assert st["dof"] == 3 and st["band"].contains(st["mean"]), st
+@pytest.mark.parametrize("block", list(BLOCKS))
+def test_every_state_block_is_inside_its_band_as_often_as_the_binomial_allows(
+    small_monte_carlo, block
+):
+    f = small_monte_carlo["filters"][block]
+    assert f["dim"] == BLOCKS[block] and f["runs"] == 8
+    n = f["anees_t"].size
+    inside = round(f["inside_fraction"] * n)
+    assert inside >= _fewest_inside(n), (block, f["anees_t"], f["band"])
+    assert np.all(np.isfinite(f["anees_t"]))
+
+
+@pytest.mark.slow
+def test_every_nis_stream_is_inside_its_pooled_band_or_known_off(small_monte_carlo):
+    """The mean NIS of each stream over all its accepted updates (thousands for the tracker;
+    innovations of a consistent filter are white, so the pooled band is the right one)."""
+    nis = small_monte_carlo["nis"]
+    assert {"star_tracker", "sun_sensor", "radiometric", "battery_voltage"} <= set(nis)
+    for kind, n in nis.items():
+        b = n["band"]
+        side = KNOWN_OFF_BAND.get(kind)
+        if side is None:
+            assert b.contains(n["mean"]), (kind, n["mean"], b)
+        elif side == "conservative":
+            assert n["mean"] < b.lo, (
+                f"{kind} is no longer conservative: move it out of KNOWN_OFF_BAND"
+            )
+        else:
+            assert n["mean"] > b.hi, f"{kind} is no longer overconfident: move it"
