@@ -133,7 +133,7 @@ def _figure(t_s: np.ndarray, rep: dict, path: str) -> None:
         ax.grid(alpha=0.3)
     np.atleast_1d(axes)[-1].set_xlabel("time since the start of the run [h]")
     fig.suptitle(
-        "Filter consistency in closed loop: average NEES over seeded runs against the 95 % "
+        "Filter consistency in closed loop: average NEES over seeded runs\nagainst the 95 % "
         "chi-square band (Bar-Shalom et al. 2001, sec. 5.4.2)"
     )
     fig.tight_layout()
