@@ -714,7 +714,7 @@ class World:
         f_b = st.sep_thrust_b
         if st.thruster_forces_n.any():  # (the firing flag is set after the anchor is)
             f_b = f_b + portable.matvec(self.thrusters.force_matrix, st.thruster_forces_n)
-        if not f_b.any():  # no thrust (most of the time): the SRP alone
+        if not f_b.any():  # no thrust (most of the time): the SRP alone, a new array
             return self._srp_force_i + 0.0
         return self._srp_force_i + portable.matvec(Q.to_matrix_kernel(st.q_i_b), f_b)
 

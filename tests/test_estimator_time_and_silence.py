@@ -43,9 +43,10 @@ def _second(ek, t, extra=()):
 )
 def test_a_sample_stamped_in_the_future_is_refused_and_moves_nothing(make, sensor):
     assert "future" in REJECT_REASONS
-    ek = _ek()
+    ek, twin = _ek(), _ek()  # the twin's step at T0 + 2 s has no sample at all
     _second(ek, T0 + 1.0)
-    t_filters = (ek.attitude.t_s, ek.orbit.t_s, ek.battery.t_s)
+    _second(twin, T0 + 1.0)
+    twin.update(T0 + 2.0, [], [])
     k = ek.update(T0 + 2.0, [make(T0 + 1e6)], [])
     assert (False, "future") in _reasons(k, sensor)
     detail = next(r.detail for r in k.innovations if r.reason == "future")
@@ -53,7 +54,12 @@ def test_a_sample_stamped_in_the_future_is_refused_and_moves_nothing(make, senso
     # no filter's time jumped ahead
     assert ek.attitude.t_s <= T0 + 2.0 + FUTURE_TOLERANCE_S
     assert ek.orbit.t_s <= T0 + 2.0 and ek.battery.t_s <= T0 + 2.0
-    assert all(t <= T0 + 2.0 for t in t_filters)
+    # and each filter is where it would be had the sample not come
+    for name in ("attitude", "orbit", "battery"):
+        a, b = getattr(ek, name).estimate, getattr(twin, name).estimate
+        assert a.t_s == b.t_s, name
+        np.testing.assert_array_equal(a.x, b.x, err_msg=name)
+        np.testing.assert_array_equal(a.P, b.P, err_msg=name)
     # and the samples that follow are used as before
     for t in (T0 + 3.0, T0 + 4.0, T0 + 5.0):
         k = _second(ek, t, [_radiometric(t)] if sensor == "radiometric" else [])
@@ -157,11 +163,12 @@ def test_the_gyro_silenced_mid_slew_is_named_and_the_tracker_not_blamed(gyro_sil
 def test_the_silent_current_growth_has_its_closed_form():
     """One current sample held for an hour: the SoC variance is the trusted hold's closed form
     (tests/test_soc_estimator.py) plus ``(c sigma_I (t - t_silent))^2`` once the sample is
-    older than SILENT_CURRENT_PERIODS periods (c = 1 / (3600 Q), sigma_I the silent current's
+    older than SILENT_AFTER_PERIODS periods (c = 1 / (3600 Q), sigma_I the silent current's
     1-sigma)."""
     from test_soc_estimator import COV_I, SIGMA_I, B
 
-    from awareness.onboard.estimation.battery import SILENT_CURRENT_PERIODS, CoulombCountingSoC
+    from awareness.onboard.estimation.battery import CoulombCountingSoC
+    from awareness.onboard.estimation.core import SILENT_AFTER_PERIODS
     from sim.models.interfaces import Measurement
 
     def run(sigma):
@@ -173,7 +180,7 @@ def test_the_silent_current_growth_has_its_closed_form():
 
     sigma = 2.0
     c = 1.0 / (3600.0 * B.capacity_ah)
-    t_silent = SILENT_CURRENT_PERIODS * 1.0  # the default 1 s current period
+    t_silent = SILENT_AFTER_PERIODS * 1.0  # the default 1 s current period
     extra = (c * sigma * (3600.0 - t_silent)) ** 2
     assert run(sigma) - run(0.0) == pytest.approx(extra, rel=1e-9)
 

@@ -54,11 +54,6 @@ def norm(a: np.ndarray) -> float:
     return math.sqrt(s)
 
 
-def norm3(x: float, y: float, z: float) -> float:
-    """``sqrt(x x + y y + z z)`` of three floats."""
-    return math.sqrt(x * x + y * y + z * z)
-
-
 def rowdot(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Row-wise dot products ``sum_j A[:, j] B[:, j]`` of two (N, k) arrays, in ``j`` order
     (element-wise: vectorised over the rows)."""
@@ -273,23 +268,17 @@ def sqrt_psd2(P: np.ndarray) -> np.ndarray:
 
 def cos(x: np.ndarray) -> np.ndarray:
     """Element-wise cosine by libm (``math.cos``)."""
-    return np.array([math.cos(t) for t in np.asarray(x, dtype=float).ravel().tolist()]).reshape(
-        np.shape(x)
-    )
+    return _map(math.cos, x)
 
 
 def sin(x: np.ndarray) -> np.ndarray:
     """Element-wise sine by libm (``math.sin``)."""
-    return np.array([math.sin(t) for t in np.asarray(x, dtype=float).ravel().tolist()]).reshape(
-        np.shape(x)
-    )
+    return _map(math.sin, x)
 
 
 def arccos(x: np.ndarray) -> np.ndarray:
     """Element-wise arc cosine by libm (``math.acos``); arguments in [-1, 1]."""
-    return np.array([math.acos(t) for t in np.asarray(x, dtype=float).ravel().tolist()]).reshape(
-        np.shape(x)
-    )
+    return _map(math.acos, x)
 
 
 def arctan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -317,7 +306,6 @@ __all__ = [
     "matvec",
     "nnls",
     "norm",
-    "norm3",
     "pinv_rows",
     "rowdot",
     "sin",

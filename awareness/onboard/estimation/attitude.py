@@ -62,6 +62,7 @@ import numpy as np
 
 from awareness.onboard.estimation.core import (
     DEFAULT_GATE_PROBABILITY,
+    SILENT_AFTER_PERIODS,
     Estimator,
     EstimatorInputError,
     Innovation,
@@ -76,7 +77,6 @@ from sim.models.interfaces import Measurement
 __all__ = [
     "ERROR_LABELS",
     "GYRO_ID",
-    "GYRO_SILENT_PERIODS",
     "GYRO_SILENT_RATE_CAP_S",
     "LABELS",
     "STAR_TRACKER_PREFIX",
@@ -88,9 +88,6 @@ __all__ = [
 ]
 
 GYRO_ID = "gyro"
-#: The gyro is silent when its last sample is older than this many of its periods (the
-#: knowledge source's "silent", estimation.knowledge.SILENT_AFTER_PERIODS, says the same).
-GYRO_SILENT_PERIODS = 3.0
 #: The rate error a silent gyro leaves is capped at what the largest angular acceleration
 #: reaches in this time [s] (a slew's rate: guidance accelerates for tens of seconds).
 GYRO_SILENT_RATE_CAP_S = 60.0
@@ -596,7 +593,7 @@ class _AttitudeFilter(Estimator):
         # i.e. an angle random walk of PSD lsb^2 T / 12.
         self._var_v = sigma_v * sigma_v + lsb * lsb * self.gyro_period_s / 12.0
         self._var_u = sigma_u * sigma_u
-        # A silent gyro (no sample for GYRO_SILENT_PERIODS periods): the held rate is no longer
+        # A silent gyro (no sample for SILENT_AFTER_PERIODS periods): the held rate is no longer
         # the body's. Its error, which this filter has no state to learn, is a random walk
         # driven by the angular acceleration the actuators can give (variance q tau after a
         # silence tau, q = a_max^2 T: a_max reached within each second T), capped at the rate
@@ -607,7 +604,7 @@ class _AttitudeFilter(Estimator):
         )
         self._q_alpha = a_max * a_max * 1.0
         self._var_rate_cap = (a_max * GYRO_SILENT_RATE_CAP_S) ** 2
-        self.gyro_silence_s = GYRO_SILENT_PERIODS * self.gyro_period_s
+        self.gyro_silence_s = SILENT_AFTER_PERIODS * self.gyro_period_s
         self.sun_fov_half_angle_rad = _scalar(
             n, "sun_fov_half_angle_rad", sun_fov_half_angle_rad, 0.0, math.pi / 2.0, True
         )
@@ -830,12 +827,6 @@ class _AttitudeFilter(Estimator):
             return 0.0
         dt = t_to - max(t_from, t0)
         return min(self._q_alpha * s, self._var_rate_cap) * dt * dt
-
-    @property
-    def gyro_silent(self) -> bool:
-        """Whether the filter is extrapolating past a silent gyro (its last sample older than
-        ``gyro_silence_s``)."""
-        return self.t_s - self._t_gyro_s > self.gyro_silence_s
 
     # --- measurement updates ----------------------------------------------------------
 

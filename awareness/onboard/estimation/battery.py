@@ -77,6 +77,7 @@ import numpy as np
 
 from awareness.onboard.estimation.core import (
     DEFAULT_GATE_PROBABILITY,
+    SILENT_AFTER_PERIODS,
     Estimator,
     EstimatorInputError,
     Innovation,
@@ -85,11 +86,7 @@ from awareness.onboard.estimation.core import (
 from sim.models import power as P
 from sim.models.power import BatteryParams
 
-__all__ = ["SILENT_CURRENT_PERIODS", "CoulombCountingSoC", "energy_balance_soc"]
-
-#: A pack's held current is distrusted once it is older than this many sample periods (the
-#: knowledge source calls the sensor silent after as many: estimation.knowledge).
-SILENT_CURRENT_PERIODS = 3.0
+__all__ = ["CoulombCountingSoC", "energy_balance_soc"]
 
 _EMPTY_NU = readonly(np.zeros(0))
 _EMPTY_S = readonly(np.zeros((0, 0)))
@@ -206,7 +203,7 @@ class CoulombCountingSoC(Estimator):
     capacity from a health estimate). The other arguments tune the voltage update (module
     docstring). Until a pack's first current sample the held current is 0 A; a current that
     stops coming is held (zero-order hold), and once it is older than
-    :data:`SILENT_CURRENT_PERIODS` sample periods the held value is no longer trusted: the
+    core.SILENT_AFTER_PERIODS sample periods the held value is no longer trusted: the
     unknown current (1-sigma ``silent_current_sigma_a``, default ``max_current_a / 2``; 0 turns
     it off; a constant error over the silence) grows the
     SoC variance by ``(g sigma tau)^2`` over the silence ``tau`` (``g`` = 1 / (3600 capacity)).
@@ -274,7 +271,7 @@ class CoulombCountingSoC(Estimator):
         q_ah = battery.capacity_ah if capacity_ah is None else capacity_ah
         self.capacity_ah = pos("capacity_ah", q_ah, True)
         self._c = 1.0 / (3600.0 * self.capacity_ah)  # dSoC per A s
-        self._silence_s = SILENT_CURRENT_PERIODS * period
+        self._silence_s = SILENT_AFTER_PERIODS * period
         s = 0.5 * self._max_i if silent_current_sigma_a is None else silent_current_sigma_a
         self._silent_sigma_a = pos("silent_current_sigma_a", s)
         self._eta = battery.coulombic_efficiency

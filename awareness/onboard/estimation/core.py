@@ -46,10 +46,12 @@ __all__ = [
     "DEFAULT_GATE_PROBABILITY",
     "FUTURE_TOLERANCE_S",
     "REJECT_REASONS",
+    "SILENT_AFTER_PERIODS",
     "Estimate",
     "Estimator",
     "EstimatorInputError",
     "Innovation",
+    "beyond_clock",
     "chi2_gate",
     "cholesky_lower",
     "joseph_update",
@@ -76,6 +78,18 @@ REJECT_REASONS: tuple[str, ...] = (
 #: as ``"future"``: a sample is stamped at or before the time it reaches the computer, so only a
 #: faulty time tag exceeds it; 10 ms covers the rounding of tick times (0.1 s steps).
 FUTURE_TOLERANCE_S = 0.01
+
+#: A sensor that reports every period is silent after this many of its periods without a
+#: sample (the knowledge source's "silent", the attitude filter's silent gyro, the SoC filter's
+#: silent current: one figure for all).
+SILENT_AFTER_PERIODS = 3.0
+
+
+def beyond_clock(t: float, clock_s: float | None) -> bool:
+    """Whether a time of validity ``t`` lies more than :data:`FUTURE_TOLERANCE_S` after the
+    onboard clock (False when no clock is set)."""
+    return clock_s is not None and t > clock_s + FUTURE_TOLERANCE_S
+
 
 #: Default gate: the chi-square quantile at 1 - 1e-6 (a consistent filter gates out one good
 #: measurement in a million).
@@ -461,7 +475,7 @@ class Estimator:
 
     def is_future(self, t: float) -> bool:
         """Whether a time of validity lies beyond the onboard clock (plus the tolerance)."""
-        return self.clock_s is not None and t > self.clock_s + FUTURE_TOLERANCE_S
+        return beyond_clock(t, self.clock_s)
 
     def uses(self, sensor_id: str) -> bool:
         """Whether this filter processes ``sensor_id`` (checked first: an unused measurement

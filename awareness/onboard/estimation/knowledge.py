@@ -42,17 +42,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from awareness.onboard.estimation.core import FUTURE_TOLERANCE_S, Innovation, time_key
+from awareness.onboard.estimation import link as L
+from awareness.onboard.estimation.core import (
+    SILENT_AFTER_PERIODS,
+    Innovation,
+    beyond_clock,
+    time_key,
+)
 from awareness.onboard.knowledge import InitialKnowledge, Knowledge, OnboardConfig
 from sim.models import quaternion as Q
 from sim.models.constants import GM_SUN_M3_S2
 from sim.models.interfaces import Command, Measurement, MeasurementBlock
 
 __all__ = ["SILENT_AFTER_PERIODS", "EstimatedKnowledge", "estimated_knowledge"]
-
-#: A sensor that reports every period is "silent" after this many periods (or control steps,
-#: if longer) without a sample, plus its latency.
-SILENT_AFTER_PERIODS = 3.0
 
 
 _GROUPS: dict[str, str] = {}
@@ -125,9 +127,9 @@ class EstimatedKnowledge:
         )
         ns = design.sensors
         self._orbit_lag_s = max(ns.nav_camera.latency_s, ns.radiometric.latency_s)
+        self._expected = _periodic_sensors(design)  # sensor -> (period, latency) [s]
         self.attitude_lag_s = max(
-            [ns.gyro.latency_s, ns.sun_sensors.latency_s]
-            + [getattr(ns, st.name, ns.star_tracker_1).latency_s for st in design.star_trackers]
+            lat for sid, (_, lat) in self._expected.items() if _sensor_group(sid) in _ATTITUDE
         )
         self._held: list[Measurement] = []  # attitude samples after the last commit
         self._orbit_commit_s = 10.0
@@ -146,7 +148,6 @@ class EstimatedKnowledge:
         self._gated_in_row: dict[str, int] = {}
         self._health: dict[str, str] = {}  # sensor -> "suspect" or "silent" (module docstring)
         self._now = float(initial.t_s)
-        self._expected = _periodic_sensors(design)  # sensor -> (period, latency) [s]
         self._arrived: dict[str, float] = dict.fromkeys(self._expected, float(initial.t_s))
         self._step_s = 0.0
 
@@ -215,13 +216,15 @@ class EstimatedKnowledge:
             elif health.get(sid) == "silent":
                 del health[sid]
 
-    @property
-    def silent(self) -> tuple[str, ...]:
-        """The sensors marked silent now."""
-        return tuple(s for s, v in self._health.items() if v == "silent")
-
-    def _future(self, t: float) -> bool:
-        return t > self._now + FUTURE_TOLERANCE_S
+    def _usable(self, valid, t: float, value) -> bool:
+        """A sample that can use up a decimation slot: valid, finite in time and value, and not
+        stamped after the onboard clock."""
+        return (
+            bool(valid)
+            and -math.inf < t < math.inf
+            and _finite_sum(value)
+            and not (beyond_clock(t, self._now))
+        )
 
     # --- pieces ---------------------------------------------------------------------------
 
@@ -284,8 +287,9 @@ class EstimatedKnowledge:
                     if t < last_t.get(x.sensor_id, -math.inf):
                         return list(measurements)
                     last_t[x.sensor_id] = t
-                    usable = _usable(x, t) and not self._future(t)
-                    if not self._slot(next_use, x.sensor_id, group, t, usable):
+                    if not self._slot(
+                        next_use, x.sensor_id, group, t, self._usable(x.valid, t, x.value)
+                    ):
                         continue
                 out.append(x)
                 continue
@@ -298,8 +302,7 @@ class EstimatedKnowledge:
                     if t < last_t.get(sid, -math.inf):
                         return list(measurements)
                     last_t[sid] = t
-                    usable = bool(x.valid[i]) and t > -math.inf and _finite_sum(x.values[i])
-                    usable = usable and not self._future(t)
+                    usable = self._usable(x.valid[i], t, x.values[i])
                     if not self._slot(next_use, sid, group, t, usable):
                         continue
                 out.append(x[i])
@@ -378,7 +381,7 @@ class EstimatedKnowledge:
                     last_t[sid] = t
                     if t < next_use.get(sid, -math.inf):  # _slot refuses it, usable or not
                         continue
-                    if _usable(x, t) and not self._future(t):
+                    if self._usable(x.valid, t, x.value):
                         period = st_period if group == "star_tracker" else sun_period
                         next_use[sid] = t + period - 1e-9
                 elif group == "other":
@@ -424,8 +427,7 @@ class EstimatedKnowledge:
                     while j < n:
                         i, t = idx[j], keys[j]
                         j += 1
-                        usable = bool(vl[i]) and t > -math.inf and _finite_sum(values[i])
-                        if usable and not self._future(t):
+                        if self._usable(vl[i], t, values[i]):
                             u = next_use[sid] = t + period - 1e-9
                             j = bisect_left(keys, u, j)
                         out.append(
@@ -516,8 +518,7 @@ class EstimatedKnowledge:
         (a sample that is invalid or not finite goes to the filter, to be rejected with its
         reason, without using up the slot)."""
         t = time_key(m)
-        usable = _usable(m, t) and not self._future(t)
-        return self._slot(self._next_use, m.sensor_id, group, t, usable)
+        return self._slot(self._next_use, m.sensor_id, group, t, self._usable(m.valid, t, m.value))
 
     def _flush_gyro(self, rows) -> None:
         """Propagate the attitude over the gyro samples handed over (``rows``: a list of
@@ -580,7 +581,7 @@ class EstimatedKnowledge:
             self.orbit.set_attitude(self.attitude.q_i_b, est.P[:3, :3])
         t = time_key(m)
         # what the filter will not reject outright (a future sample must not move its time)
-        if m.valid and np.isfinite(np.sum(m.value)) and not self._future(t):
+        if m.valid and np.isfinite(np.sum(m.value)) and not beyond_clock(t, self._now):
             self._predict_orbit_to(t)  # thrust changes in between, each from its own time
         self.orbit.update(m, u=self._u(self._throttle_at(t)))
 
@@ -588,19 +589,16 @@ class EstimatedKnowledge:
         """The C/N0 offset on a downlink C/N0 sample: the model's prediction at the estimated
         range and pointing (the attitude filter's now, the orbit filter's position carried to
         the sample's time) set first (estimation.link.Cn0OffsetFilter)."""
-        from awareness.onboard.estimation import link as L
-
         t = time_key(m)
-        if math.isfinite(t) and not self._future(t):
+        if math.isfinite(t) and not beyond_clock(t, self._now):
             r, _, _, _, _ = self._orbit_at(t)
             to_earth = self.design.ephemeris.r_earth_sun_i(t) - r
             range_m = float(np.sqrt(to_earth @ to_earth))
-            P_att = np.asarray(self.attitude.estimate.P)[:3, :3]
+            P_att = self.attitude.state_view()[2][:3, :3]
             target_b = Q.rotate_inverse(self.attitude.q_i_b, to_earth / range_m)
             d = self.design
             dist = L.cn0_distribution(d.link, range_m, P_att, d.antenna.boresight_b, target_b)
-            var = max(dist.std_dbhz**2 - L.LinkUncertainty().var_db2, 0.0)
-            self.link.set_prediction(dist.mean_dbhz, var)
+            self.link.set_prediction(dist.mean_dbhz, L.pointing_var_db2(dist))
         self.link.update(m)
 
     def _commit_orbit(self, t_s: float) -> None:
@@ -682,7 +680,9 @@ class EstimatedKnowledge:
         # it is read where it is)
         t_att = max(t_s, self.attitude.t_s)
         peek = getattr(self.attitude, "peek_attitude", None)
-        pending = [m for m in self._held if m.sensor_id == "gyro" and _usable(m, time_key(m))]
+        pending = [
+            m for m in self._held if m.sensor_id == "gyro" and self._usable(m.valid, m.t_s, m.value)
+        ]
         if pending:  # the held gyro samples carry a copy of the attitude to now
             q, P_att = self.attitude.peek_attitude(
                 t_att,
@@ -814,11 +814,6 @@ def _finite_sum(value) -> bool:
 
 
 _FLOAT64 = np.dtype(np.float64)
-
-
-def _usable(m: Measurement, t: float) -> bool:
-    """A sample that can use up a decimation slot: valid, finite in time and value."""
-    return bool(m.valid) and math.isfinite(t) and _finite_sum(m.value)
 
 
 #: sensor id -> :func:`_wheel_index` (the routing loop reads four tachometers a second).
@@ -987,7 +982,5 @@ def estimated_knowledge(design, config: OnboardConfig, initial: InitialKnowledge
         resistance_rel_sigma=est.battery_resistance_rel_sigma,
         gate_probability=gate,
     )
-    from awareness.onboard.estimation.link import Cn0OffsetFilter
-
-    link = Cn0OffsetFilter(t0_s, gate_probability=gate)
+    link = L.Cn0OffsetFilter(t0_s, gate_probability=gate)
     return EstimatedKnowledge(design, est, initial, attitude, orbit, battery, link)

@@ -97,6 +97,7 @@ from sim.models.constants import C_M_S
 __all__ = [
     "CN0_OFFSET_PSD_DB2_S",
     "METHODS",
+    "PRIOR_VAR_DB2",
     "Cn0Distribution",
     "Cn0OffsetFilter",
     "GbnResult",
@@ -111,6 +112,7 @@ __all__ = [
     "off_boresight_cov",
     "pipe_frames",
     "plan_downlink_rate",
+    "pointing_var_db2",
     "round_trip_light_time_s",
     "simulate_go_back_n",
     "with_learned_offset",
@@ -819,6 +821,17 @@ def simulate_go_back_n(
 CN0_OFFSET_PSD_DB2_S = 0.1**2 / 3600.0
 
 
+#: The variance [dB^2] of the default link figures together (:class:`LinkUncertainty`): the
+#: part of a :func:`cn0_distribution` that the C/N0 offset learns.
+PRIOR_VAR_DB2 = LinkUncertainty().var_db2
+
+
+def pointing_var_db2(dist: Cn0Distribution) -> float:
+    """The variance [dB^2] of a :func:`cn0_distribution` made with the default figures, less
+    theirs: what the attitude uncertainty alone contributes through the pointing loss."""
+    return max(dist.std_dbhz**2 - PRIOR_VAR_DB2, 0.0)
+
+
 class Cn0OffsetFilter(Estimator):
     """The link's C/N0 offset ``b`` [dB]: the measured C/N0 (sensor ``downlink_cn0``, its first
     component) less the model's prediction (eq:carrier-to-noise on the design link at the
@@ -844,7 +857,7 @@ class Cn0OffsetFilter(Estimator):
         name: str = "link_cn0_offset",
     ) -> None:
         super().__init__(name, t0_s, gate_probability)
-        s0 = math.sqrt(LinkUncertainty().var_db2) if sigma0_db is None else sigma0_db
+        s0 = math.sqrt(PRIOR_VAR_DB2) if sigma0_db is None else sigma0_db
         self._b = 0.0
         self._P = _positive("sigma0_db", s0) ** 2
         self._q = _nonnegative("psd_db2_s", psd_db2_s)
@@ -904,5 +917,5 @@ def with_learned_offset(
 ) -> Cn0Distribution:
     """``dist`` (made with the prior :class:`LinkUncertainty`) with its mean moved by a learned
     offset and the prior figures' variance replaced by the offset's (Gaussian)."""
-    var = max(dist.std_dbhz**2 - LinkUncertainty().var_db2, 0.0) + sigma_db**2
+    var = pointing_var_db2(dist) + sigma_db**2
     return Cn0Distribution.gaussian(dist.mean_dbhz + offset_db, math.sqrt(var))
