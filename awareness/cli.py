@@ -7,9 +7,9 @@ and nothing written; 1 the run stopped on an error (what was computed is written
 message says where the run is); 130 interrupted by Ctrl-C (likewise written; during the warm-up
 that precedes a run, nothing has been computed and nothing is written).
 
-``awareness run`` first makes sure the numba cache holds the kernels (awareness.warmup): on a
-machine's first run it compiles them in parallel processes, saying so on stderr; a problem of
-the warm-up is a warning, never a failure of the run.
+``awareness run`` first makes sure the numba cache holds the kernels (awareness.harness.warmup):
+on a machine's first run it compiles them in parallel processes, saying so on stderr; a problem
+of the warm-up is a warning, never a failure of the run.
 """
 
 from __future__ import annotations
@@ -178,7 +178,7 @@ def _announce_warmup(plan: dict) -> None:
 
 
 def _warmup(args) -> int:
-    from awareness.warmup import describe, warm_up
+    from awareness.harness.warmup import describe, warm_up
 
     if args.jobs is not None and args.jobs < 1:
         print(f"error: --jobs: must be >= 1, got {args.jobs}", file=sys.stderr)
@@ -218,7 +218,7 @@ def _scenario(args):
 def _run(args) -> int:
     from awareness.harness.rundir import RunDirError, check_out_dir, write_run_dir
     from awareness.harness.runner import RunInterrupted, RunStopped, simulate
-    from awareness.warmup import warm_up
+    from awareness.harness.warmup import warm_up
     from faults import load_faults
 
     try:

@@ -24,8 +24,8 @@ case first. The first-run cost is reported on its own, twice, each in a fresh su
 NUMBA_CACHE_DIR set to an empty temporary directory that imports the project and runs the same
 warm-ups twice (the first compiles, the second shows what is left once compiled): serially, the
 kernels compiled one after another as the runs reach them; and in parallel, with
-``awareness.warmup.warm_up()`` first (the kernels compiled in a few processes at once, as a
-user's first ``awareness run`` now does), its seconds added to the first-run cost and its CPU
+``awareness.harness.warmup.warm_up()`` first (the kernels compiled in a few processes at once, as
+a user's first ``awareness run`` now does), its seconds added to the first-run cost and its CPU
 seconds (this process's and its workers') reported beside. The target "first-run compile under
 10 s" is judged on the parallel figure; both are printed. ``--no-cold`` skips both.
 
@@ -296,7 +296,7 @@ def run_ours(case: str, duration_s: float) -> dict:
 
 def cold_probe(warmup_s: float, parallel: bool = False) -> dict:
     """(In the fresh subprocess.) Import the project, with ``parallel`` warm the numba cache up
-    (awareness.warmup.warm_up), and run each warm-up twice."""
+    (awareness.harness.warmup.warm_up), and run each warm-up twice."""
     import resource
 
     t0 = time.perf_counter()
@@ -305,7 +305,7 @@ def cold_probe(warmup_s: float, parallel: bool = False) -> dict:
 
     out: dict = {"import_s": time.perf_counter() - t0}
     if parallel:
-        from awareness.warmup import warm_up
+        from awareness.harness.warmup import warm_up
 
         r0 = resource.getrusage(resource.RUSAGE_SELF)
         c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -591,7 +591,7 @@ def main(argv: list[str] | None = None) -> int:
         "warmup_s": warmup_s,
         "warmup_wall_s": warm,
         "cold_first_run": cold,  # serial
-        "cold_first_run_parallel": cold_par,  # awareness.warmup.warm_up() first
+        "cold_first_run_parallel": cold_par,  # awareness.harness.warmup.warm_up() first
         "subnormals_kept": subnormals_kept(),
     }
     line = json.dumps(result)

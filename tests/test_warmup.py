@@ -1,4 +1,4 @@
-"""The parallel warm-up of the numba cache (awareness.warmup): its manifest is complete and not
+"""The parallel warm-up of the numba cache (awareness.harness.warmup): its manifest is complete and not
 stale, a warm cache costs nothing, a bad manifest entry is a warning, and a cold warm-up really
 fills the cache, from worker processes too."""
 
@@ -19,11 +19,12 @@ from pathlib import Path
 import pytest
 from numba import types
 
-from awareness import warmup
-from awareness.warmup import WarmupWarning, load_manifest, warm_up
+from awareness.harness import warmup
+from awareness.harness.warmup import WarmupWarning, load_manifest, warm_up, workers
+from awareness.harness.warmup.manifest import encode_signature
 
 ROOT = Path(__file__).resolve().parents[1]
-REGENERATE = "run `python -m awareness.warmup --write-manifest`"
+REGENERATE = "run `python -m awareness.harness.warmup --write-manifest`"
 #: Cheap entries of two modules (none with a kernel compiled on import).
 CHEAP = ("sim.models.summation:two_sum", "sim.models.srp:plate_arms")
 
@@ -46,7 +47,7 @@ def _python(code: str, env: dict | None = None, timeout: float = 300.0):
 def warm_cache():
     """The ordinary cache, warmed up (a no-op when it is warm: some 0.5 s)."""
     p = subprocess.run(
-        [sys.executable, "-m", "awareness.warmup"],
+        [sys.executable, "-m", "awareness.harness.warmup"],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -78,19 +79,19 @@ def test_manifest_is_complete_and_not_stale(warm_cache):
         f"""
         import json
         from numba.core import event
-        from awareness import warmup
+        from awareness.harness.warmup import generate, manifest
         rec = event.RecordingListener()
         with event.install_listener("numba:compile", rec):
-            warmup.run_cases({durations.pop()!r})
+            generate.run_cases({durations.pop()!r})
         compiled = set()
         for _, ev in rec.buffer:
             f = ev.data["dispatcher"].py_func
-            if ev.is_start and f.__module__.split(".")[0] in warmup.PROJECT_PACKAGES:
-                compiled.add(warmup.entry_id(f.__module__, f.__qualname__,
-                                             warmup.signature_repr(ev.data["args"])))
-        entries, problems = warmup._usable_entries(warmup.load_manifest())
-        bound, more = warmup._bind(entries)
-        print(json.dumps({{"held": sorted(warmup.compiled_signatures()),
+            if ev.is_start and f.__module__.split(".")[0] in manifest.PROJECT_PACKAGES:
+                compiled.add(manifest.entry_id(f.__module__, f.__qualname__,
+                                               manifest.signature_repr(ev.data["args"])))
+        entries, problems = manifest.usable_entries(manifest.load_manifest())
+        bound, more = manifest.bind(entries)
+        print(json.dumps({{"held": sorted(generate.compiled_signatures()),
                           "compiled": sorted(compiled), "unbound": problems + more}}))
         """
     )
@@ -121,7 +122,7 @@ def test_warm_up_on_a_warm_cache_compiles_nothing_and_then_imports_nothing(warm_
     shutil.copytree(jit.cache_dir(), base / jit.cache_dir().name)
     code = """
         import json, sys
-        from awareness.warmup import warm_up
+        from awareness.harness.warmup import warm_up
         r = warm_up()
         kernels = sorted(m for m in sys.modules if m in ("sim.models.power", "sim.world"))
         print(json.dumps({**r, "kernel_modules": kernels}))
@@ -158,7 +159,7 @@ def test_a_signature_that_no_longer_compiles_warns(tmp_path):
     """A stale signature (the kernel's arguments changed): compile fails, a warning, no raise;
     in an empty cache, so that it is really compiled."""
     e = _cheap_entries()[0]
-    sig = warmup._encode_sig((types.unicode_type,))  # a kernel of one str: typing fails
+    sig = encode_signature((types.unicode_type,))  # a kernel of one str: typing fails
     assert pickle.loads(base64.b64decode(sig)) == (types.unicode_type,)
     entry = {**e, "id": f"{e['module']}:{e['qualname']}(unicode_type,)", "signature_b64": sig}
     path = tmp_path / "m.json"
@@ -166,7 +167,7 @@ def test_a_signature_that_no_longer_compiles_warns(tmp_path):
     out, err = _python(
         f"""
         import json
-        from awareness.warmup import warm_up
+        from awareness.harness.warmup import warm_up
         print(json.dumps(warm_up(1, manifest={str(path)!r})))
         """,
         env={"NUMBA_CACHE_DIR": str(tmp_path / "cache")},
@@ -183,7 +184,7 @@ def test_cold_warm_up_fills_an_empty_cache_from_two_processes(tmp_path):
     cache = tmp_path / "cache"
     code = f"""
         import json
-        from awareness.warmup import warm_up
+        from awareness.harness.warmup import warm_up
         print(json.dumps(warm_up(2, manifest={str(path)!r})))
         """
     first, err = _python(code, env={"NUMBA_CACHE_DIR": str(cache)})
@@ -201,8 +202,8 @@ def test_plan_keeps_modules_whole_and_balances():
     startup = m["worker_startup_s"]
     est, shares = warmup.plan(m["entries"], 2, startup)
     assert len(shares) == 2 and sum(map(len, shares)) == len(m["entries"])
-    whole, _ = warmup._lpt(warmup._units(m["entries"], True, True), 2, startup)
-    if est >= (1.0 - warmup.MODULE_SLACK) * whole:  # splitting a module would not pay
+    whole, _ = workers._lpt(workers._units(m["entries"], True, True), 2, startup)
+    if est >= (1.0 - workers.MODULE_SLACK) * whole:  # splitting a module would not pay
         modules = [{e["module"] for e in s} for s in shares]
         assert not modules[0] & modules[1], "a module split across the processes"
     total = sum(e["compile_s"] for e in m["entries"])
@@ -217,7 +218,7 @@ def test_ctrl_c_during_the_warm_up_exits_130_and_leaves_no_worker(tmp_path, comm
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) while `awareness warmup`,
     or the warm-up of `awareness run`, compiles into an empty cache: exit 130, no worker left
     running, and (for the run) nothing written."""
-    if command == "run" and warmup._cpus() < 2:
+    if command == "run" and workers.cpus() < 2:
         pytest.skip("one CPU: 'awareness run' warms up in this process alone, with no worker")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     out = tmp_path / "run"
@@ -284,7 +285,7 @@ def test_a_worker_that_dies_is_a_warning(tmp_path):
     path.write_text(json.dumps({**m, "entries": cheap + fsw}))
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     code = (
-        "import json; from awareness.warmup import warm_up; "
+        "import json; from awareness.harness.warmup import warm_up; "
         f"print(json.dumps(warm_up(2, manifest={str(path)!r})))"
     )
     p = subprocess.Popen(
@@ -359,15 +360,15 @@ def test_a_ctrl_c_during_the_warm_up_is_held_to_a_safe_point_never_lost(python_s
     """Inside numba a KeyboardInterrupt would reach Python in an LLVM callback and be
     swallowed: the warm-up notes a Ctrl-C and raises it between kernels (or on leaving)."""
     with pytest.raises(KeyboardInterrupt):
-        with warmup._deferred_sigint():
+        with workers.deferred_sigint():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)  # (delivered: noted, not raised)
-            with warmup._deferred_sigint():  # nested: the outer one holds it
+            with workers.deferred_sigint():  # nested: the outer one holds it
                 pass
             with pytest.raises(KeyboardInterrupt):
-                warmup._check_interrupt()
+                workers.check_interrupt()
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    with warmup._deferred_sigint():
-        warmup._check_interrupt()  # nothing noted: nothing raised
+    with workers.deferred_sigint():
+        workers.check_interrupt()  # nothing noted: nothing raised
