@@ -116,6 +116,9 @@ ATTITUDE_REOPEN_RAD = 1e-2
 SLEW_TORQUE_FRACTION = 0.2
 
 _DONE = ("excluded", "failed")  # a component so marked: its alarms are not diagnosed again
+#: [s] the fusion graph's keyframe period here (the detectors' rate on its streams)
+KEYFRAME_S = 20.0
+
 #: The ``[awareness]`` defaults for an OnboardConfig without the table: sim.scenario's
 #: AwarenessSection (which the onboard software may not import), pinned to it by
 #: tests/test_awareness_parts.py.
@@ -258,7 +261,16 @@ class AwareKnowledge:
                 health_prior_sigma=0.3,
                 alignment_prior_sigma_rad=ALIGNMENT_PRIOR_RAD,
                 alignment_walk_rad_sqrt_s=ALIGNMENT_WALK_RAD_SQRT_S,
-                tracker_max_samples=10,  # every tracker sample the attitude filter uses (1 Hz)
+                tracker_max_samples=10,  # the keyframe's last ten tracker samples (1 Hz)
+                # 20 s keyframes (the graph's default 10 s): the smoother's share of a
+                # simulated second 206 -> 117 us, the fused attitude's rms per body axis
+                # (96, 215, 87) -> (97, 243, 94) urad fault-free, 1.92 -> 1.45 mrad rms
+                # across the Sun line in the hour after the tracker is excluded
+                # (benchmarks/fusion_accuracy.py --hours 2 --exclude-at 1, seed 6100). The
+                # parameter epochs stay at 60 s; the window holds two keyframes, as at 10 s.
+                keyframe_s=KEYFRAME_S,
+                parameter_keyframes=3,
+                lag_s=1.5 * KEYFRAME_S,
             ),
             float(initial.t_s),
             np.asarray(initial.q_i_b, dtype=float),
