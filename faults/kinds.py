@@ -23,12 +23,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from faults.spec import FaultSpec
 
 SENSOR_ANY = "sensor:*"
 STAR_TRACKER = "sensor:star_tracker"
@@ -86,7 +83,25 @@ def _show(value: Any) -> str:
     return repr(list(value)) if isinstance(value, tuple) else repr(value)
 
 
-ValuesFn = Callable[["FaultSpec", Mapping[str, Any]], dict[str, Any]]
+class FaultFields(Protocol):
+    """What a kind's :attr:`FaultKind.values` reads of a fault (a FaultSpec has them all):
+    its onset [s], its magnitude (a float, a tuple for a vector, None for kinds without one)
+    and the extra parameters the kinds take (None where a kind has none)."""
+
+    @property
+    def onset_s(self) -> float: ...
+
+    @property
+    def magnitude(self) -> float | tuple[float, ...] | None: ...
+
+    @property
+    def probability(self) -> float | None: ...
+
+    @property
+    def axis(self) -> int | None: ...
+
+
+ValuesFn = Callable[[FaultFields, Mapping[str, Any]], dict[str, Any]]
 
 
 @dataclass(frozen=True)
