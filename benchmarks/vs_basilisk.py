@@ -1,10 +1,14 @@
 """Benchmark: this project's day beside a comparable Basilisk closed loop, in one process run.
 
-Runs, in this one process: the Basilisk closed loop below (when ``bsk`` is importable), this
-project's truth-only day of the default scenario, and its closed-loop day (sensors and flight
-software on perfect knowledge). Prints the wall time of each per simulated day, our two ratios
-to Basilisk, and the targets of issue "Fast" with pass/fail (truth only within 2x of Basilisk's
-closed loop; closed loop within 4x); the last line printed is one JSON object.
+Runs, in this one process: the Basilisk closed loop below (when ``bsk`` is importable), and
+four days of this project's default scenario (:data:`CASES`): the truth alone; the closed loop
+(sensors and flight software) on perfect knowledge; on the onboard estimators alone
+(``[awareness] enabled = false``); and the default run, on the estimators with the awareness
+(fusion graph, detectors, isolation, response). Prints the wall time of each per simulated day,
+the ratios to Basilisk, and the targets with pass/fail (truth only within 2x of Basilisk's
+closed loop; closed loop within 4x; the default run with awareness within 2x, issue "Fast with
+everything on"); the last line printed is one JSON object. The per-second profile of the
+default run is benchmarks/closed_loop_profile.py.
 
 The Basilisk scenario (bsk 2.12, built by :func:`build_basilisk`): a 178 kg hub, four
 Honeywell HR12 wheels in a pyramid, Sun and small-body (Bennu, mu 4.89 m^3/s^2) point-mass
@@ -55,6 +59,7 @@ import numpy as np
 DAY_S = 86400.0
 TRUTH_TARGET_X = 2.0  # truth only within 2x of Basilisk's closed loop
 CLOSED_TARGET_X = 4.0  # closed loop within 4x
+AWARE_TARGET_X = 2.0  # the default run (estimates, awareness on) within 2x (issue "Fast with...")
 COMPILE_TARGET_S = 10.0  # first-run compile under 10 s (judged with the parallel warm-up)
 INSTALL_HINT = (
     "Basilisk (bsk) is not importable, so there is no peer figure. Install the optional extra:\n"
@@ -64,7 +69,10 @@ INSTALL_HINT = (
 CASES = {
     "truth": {"knowledge": None, "with_sensors": False},  # truth only
     "closed": {"knowledge": "perfect"},  # truth, sensors, flight software on perfect knowledge
-    "estimated": {"knowledge": "estimated"},  # ... on the onboard estimators (the default)
+    # ... on the onboard estimators alone ([awareness] enabled = false)
+    "estimated": {"knowledge": "estimated", "awareness": False},
+    # ... and with the awareness (graph, detectors, isolation, response): the default run
+    "aware": {"knowledge": "estimated"},
 }
 
 
@@ -280,14 +288,17 @@ def run_basilisk(duration_s: float) -> dict:
 
 
 def run_ours(case: str, duration_s: float) -> dict:
-    """One whole simulate() call of the default scenario (``case`` "truth" or "closed")."""
+    """One whole simulate() call of the default scenario (``case`` a key of :data:`CASES`)."""
     from awareness.harness.runner import simulate
-    from sim.scenario import default_scenario
+    from sim.scenario import default_scenario, with_overrides
 
     s = default_scenario()
+    kw = dict(CASES[case])
+    if not kw.pop("awareness", True):
+        s = with_overrides(s, awareness={"enabled": False})
     gc.collect()
     t0 = time.perf_counter()
-    r = simulate(s, duration_s=duration_s, **CASES[case])
+    r = simulate(s, duration_s=duration_s, **kw)
     wall = time.perf_counter() - t0
     if not r.complete:
         raise RuntimeError(f"our {case} run stopped early: {r.reason}")
@@ -446,10 +457,10 @@ def main(argv: list[str] | None = None) -> int:
 
     # Timed runs, Basilisk's interleaved with ours so that a change of machine load shows in
     # both: B, truth, B, closed, B (and the rest of either at the end).
-    runs: dict[str, list[dict]] = {"basilisk": [], "truth": [], "closed": [], "estimated": []}
+    runs: dict[str, list[dict]] = {"basilisk": [], **{c: [] for c in CASES}}
     order: list[str] = []
     for _ in range(max(args.repeat, 1)):
-        order += ["truth", "closed", "estimated"]
+        order += list(CASES)
     n_b = max(args.bsk_repeat, 1) if bsk is not None else 0
     seq: list[str] = []
     for i in range(max(len(order), n_b)):
@@ -468,8 +479,10 @@ def main(argv: list[str] | None = None) -> int:
         return statistics.median(walls) * per_day if walls else None
 
     b_day, t_day, c_day = med("basilisk"), med("truth"), med("closed")
-    e_day = med("estimated")
+    e_day, a_day = med("estimated"), med("aware")
     e_x = e_day / b_day if b_day else None
+    a_x = a_day / b_day if b_day else None
+    a_ok = a_x is not None and a_x <= AWARE_TARGET_X
     t_x = t_day / b_day if b_day else None
     c_x = c_day / b_day if b_day else None
     t_ok = t_x is not None and t_x <= TRUTH_TARGET_X
@@ -511,9 +524,13 @@ def main(argv: list[str] | None = None) -> int:
         f"{verdict(c_x, CLOSED_TARGET_X, c_ok)}"
     )
     print(
-        f"  ours closed loop (onboard estimators)     {e_day:8.2f} s   "
+        f"  ours closed loop (estimators alone)       {e_day:8.2f} s   "
         + (f"{e_x:5.2f}x Basilisk, " if e_x else "")
         + f"{e_day / c_day:.2f}x the closed loop on perfect knowledge (no target)"
+    )
+    print(
+        f"  ours default run (estimators + awareness) {a_day:8.2f} s   "
+        f"{verdict(a_x, AWARE_TARGET_X, a_ok)}; awareness +{100 * (a_day / e_day - 1):.0f} %"
     )
     print(
         f"  warm-up runs of {warmup_s:g} s, numba from its on-disk cache: truth "
@@ -529,7 +546,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{cold['warmups_first_s']:.2f} s of which compile ~{cold['compile_s']:.2f} s "
             f"(truth {cold['truth_first_s']:.2f} -> {cold['truth_again_s']:.2f} s, closed loop "
             f"{cold['closed_first_s']:.2f} -> {cold['closed_again_s']:.2f} s, estimators "
-            f"{cold['estimated_first_s']:.2f} -> {cold['estimated_again_s']:.2f} s once compiled)"
+            f"{cold['estimated_first_s']:.2f} -> {cold['estimated_again_s']:.2f} s, with "
+            f"awareness {cold['aware_first_s']:.2f} -> {cold['aware_again_s']:.2f} s once compiled)"
         )
     if cold_par is not None and "error" in cold_par:
         print(f"  first run with the parallel warm-up: probe failed: {cold_par['error']}")
@@ -571,13 +589,21 @@ def main(argv: list[str] | None = None) -> int:
             "truth_only": t_day,
             "closed_loop": c_day,
             "closed_loop_estimated": e_day,
+            "default_run_awareness": a_day,
         },
-        "ratio_to_basilisk": {"truth_only": t_x, "closed_loop": c_x, "estimated": e_x},
+        "ratio_to_basilisk": {
+            "truth_only": t_x,
+            "closed_loop": c_x,
+            "estimated": e_x,
+            "awareness": a_x,
+        },
         "targets": {
             "truth_only_max_x": TRUTH_TARGET_X,
             "truth_only_pass": t_ok if bsk else None,
             "closed_loop_max_x": CLOSED_TARGET_X,
             "closed_loop_pass": c_ok if bsk else None,
+            "awareness_max_x": AWARE_TARGET_X,
+            "awareness_pass": a_ok if bsk else None,
             "first_run_compile_max_s": COMPILE_TARGET_S,
             "first_run_compile_pass": compile_ok if compile_s is not None else None,
             "first_run_compile_judged_on": "parallel warm-up",
@@ -599,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json_out:
         with open(args.json_out, "a", encoding="utf-8") as f:
             f.write(line + "\n")
-    if args.strict and not (t_ok and c_ok and (compile_ok or compile_s is None)):
+    if args.strict and not (t_ok and c_ok and a_ok and (compile_ok or compile_s is None)):
         return 1
     return 0
 
