@@ -509,9 +509,9 @@ def _run_all(spec, base, store, done, workers, scheduler, progress, fork, result
                         rows.append(entry)
                         result.ran += 1
                         result.failed += entry["status"] == "failed"
+                        _postfix(bar, rows)
                         if bar is not None:
                             bar.update(1)
-                    _postfix(bar, rows)
                     result.stopped = result.stopped or _stop_reason(spec, rows)
     except KeyboardInterrupt:
         backend.close(abort=True)

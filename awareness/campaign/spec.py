@@ -704,8 +704,10 @@ def resolve_scenario(spec: CampaignSpec) -> Scenario:
     return scenario
 
 
-def load_campaign(path: str | Path) -> CampaignSpec:
-    """Read and validate a campaign TOML file (module docstring)."""
+def load_campaign(path: str | Path, *, duration: str | float | None = None) -> CampaignSpec:
+    """Read and validate a campaign TOML file (module docstring); ``duration`` (seconds or a
+    string like "6h") replaces ``campaign.duration`` before the validation, so that the
+    onsets are checked against it."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -717,6 +719,8 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CampaignSpecError(f"{path}: not valid TOML: {exc}") from None
+    if duration is not None and isinstance(table.get("campaign"), dict):
+        table["campaign"]["duration"] = duration
     return spec_from_dict(table, base_dir=path.resolve().parent)
 
 

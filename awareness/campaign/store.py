@@ -100,6 +100,8 @@ def make_header(spec_identity: Mapping, scenario: Any, spec_dict: Mapping) -> di
             "scenario": _sha(dataclasses.asdict(scenario)),
             "code": code_hash(),
         },
+        "scenario_name": scenario.run.name,
+        "false_alarm_rate_per_h": scenario.awareness.false_alarm_rate_per_h,
         "version": package_version(),
         "git": git_describe(),
         "bits_key": platform_info().get("bits_key"),
