@@ -39,7 +39,7 @@ from awareness.onboard.pointing import best_sun_direction_b, best_wing_angle_rad
 from awareness.uncertainty.propagate import Chain, Model
 from sim.models import comms as C
 from sim.models import power as P
-from sim.models.constants import GM_SUN_M3_S2
+from sim.models.constants import AU_M, GM_SUN_M3_S2
 from sim.models.environment import propagate_two_body
 from sim.models.frames import unit
 
@@ -136,7 +136,8 @@ class ChainCase:
     """A chain with its input Gaussian: ``key`` (CLI name), ``title``, ``chain``, ``mean`` and
     ``cov`` of the input (SI), ``sources`` (one line per default: its value and where it came
     from), ``tail`` (:class:`TailQuestion`), ``detail_stage``: the intermediate stage a figure
-    shows beside the last (where the methods part ways), or None."""
+    shows beside the last (where the methods part ways), or None; ``summary``: the inputs in one
+    line and ``note``: what to read in the figure (figure titles)."""
 
     key: str
     title: str
@@ -146,6 +147,8 @@ class ChainCase:
     sources: tuple[str, ...]
     tail: TailQuestion
     detail_stage: str | None = None
+    summary: str = ""
+    note: str = ""
 
 
 def _attitude_sigma_rad(ctx: SpacecraftContext, given: float | None) -> tuple[float, str]:
@@ -296,14 +299,14 @@ def link_case(
             partial(off_axis_rad_rows, boresight_b=b, target_b=t),
             phi,
             ("rad",) * 3,
-            ("theta",),
+            ("off_boresight_angle",),
             ("rad",),
             description="angle of the Earth from the true antenna boresight",
         ),
         Model(
             "pointing_loss",
             partial(pointing_loss_db_rows, pattern=pattern),
-            ("theta",),
+            ("off_boresight_angle",),
             ("rad",),
             ("pointing_loss",),
             ("dB",),
@@ -376,6 +379,20 @@ def link_case(
             f"throughput below 90 % of its on-boresight value ({nominal_r_eff:.6g} bit/s)",
         ),
         detail_stage="pointing_loss",
+        summary=(
+            f"attitude error {math.degrees(sigma):.3g} deg (1-sigma per axis), Earth "
+            f"{math.degrees(offset):.3g} deg from the estimated boresight at "
+            f"{range_m / AU_M:.3f} au, rate "
+            + (f"held at the planned {planned:.4g} bit/s" if planned else "of eq:data-rate")
+        ),
+        note=(
+            f"Held at the planned rate, a pointing loss below the {link.margin_db:g} dB margin "
+            "only lowers the delivered Eb/N0; the frame error rate stays near 0 and so does the "
+            "throughput's spread."
+            if planned
+            else "The rate follows the realised C/N0 (eq:data-rate): the throughput falls with "
+            "the pointing loss, never rises above its on-boresight value."
+        ),
     )
 
 
@@ -413,7 +430,8 @@ def _b_plane_axes(v_rel_i: np.ndarray) -> np.ndarray:
 
 
 def b_plane_rows(rel_state: np.ndarray, axes_tr: np.ndarray) -> np.ndarray:
-    """Closest approach to the aim point, ``(B.T, B.R)`` [m], of the relative states (n, 6):
+    """Closest approach to the aim point, ``(B.T, B.R)`` [m] (columns ``B_plane_T``,
+    ``B_plane_R``), of the relative states (n, 6):
     the relative motion taken as straight over the encounter, ``B = r - (r.s) s`` with ``s`` the
     unit relative velocity of each row; ``axes_tr`` (2, 3) from the nominal approach."""
     r, v = rel_state[:, :3], rel_state[:, 3:]
@@ -515,16 +533,16 @@ def tcm_case(
             partial(b_plane_rows, axes_tr=axes),
             rel,
             units6,
-            ("B_T", "B_R"),
+            ("B_plane_T", "B_plane_R"),
             ("m", "m"),
             description="closest approach to the aim point in the B-plane",
         ),
         Model(
             "miss",
             miss_distance_rows,
-            ("B_T", "B_R"),
+            ("B_plane_T", "B_plane_R"),
             ("m", "m"),
-            ("miss",),
+            ("miss_distance",),
             ("m",),
             description="miss distance at the aim point",
         ),
@@ -557,6 +575,15 @@ def tcm_case(
             f"miss larger than the standoff distance itself ({ob.tcm_standoff_m:g} m)",
         ),
         detail_stage="b_plane",
+        summary=(
+            f"knowledge error at the burn {sr:.4g} m and {sv:.3g} m/s (1-sigma per axis), "
+            f"{tof / 3600.0:.4g} h coast to the aim point {ob.tcm_standoff_m / 1e3:g} km from "
+            f"{s.small_body.name}"
+        ),
+        note=(
+            "The B-plane miss is linear in the knowledge error: all three agree (left). Its "
+            "length is not: linearised about the nominal (zero miss) it has no gradient."
+        ),
     )
 
 
@@ -677,16 +704,16 @@ def recharge_case(
             ),
             (*health, "phi_x", "phi_y", "phi_z"),
             ("1",) * n_arr + ("rad",) * 3,
-            ("p_solar",),
+            ("solar_power",),
             ("W",),
             description="solar array generation (eq:power-solar-lf)",
         ),
         Model(
             "net_power",
             partial(_net_power_rows, loads_on=on, ratings_w=ratings),
-            ("p_solar",),
+            ("solar_power",),
             ("W",),
-            ("p_net",),
+            ("net_power",),
             ("W",),
             jacobian=partial(_constant_jacobian, value=1.0),
             description="net power to the batteries (eq:power-net-lf)",
@@ -694,9 +721,9 @@ def recharge_case(
         Model(
             "recharge_time",
             partial(_recharge_time_rows, **battery_kw),
-            ("p_net",),
+            ("net_power",),
             ("W",),
-            ("t_recharge",),
+            ("recharge_time",),
             ("s",),
             jacobian=partial(_recharge_time_jacobian, **battery_kw),
             description=f"time to recharge from SoC {q0:.0%} to {q1:.0%} (eq:power-charge-lf)",
@@ -734,6 +761,16 @@ def recharge_case(
             f"recharge over 10 % longer than predicted at the mean ({nominal_t:.5g} s)",
         ),
         detail_stage="generation",
+        summary=(
+            f"array health {sh:.3g} (1-sigma per array), attitude error "
+            f"{math.degrees(sigma_att):.3g} deg (1-sigma per axis), best-power attitude, SoC "
+            f"{q0:.0%} to {q1:.0%}"
+        ),
+        note=(
+            "The generation is linear in the health (left); the recharge time goes as 1 / net "
+            "power: skewed to long times, which neither Gaussian has, the linearised one the "
+            "shortest."
+        ),
     )
 
 
