@@ -1,0 +1,419 @@
+"""Fit a filter's noise parameters by maximising the innovations' likelihood over seeded runs,
+with their confidence and the filter's NIS and NEES before and after.
+
+The objective: for a filter whose model is right, the innovations are independent Gaussians
+``N(0, S_k)``, so the log-likelihood of the parameters given the data is the sum of the
+innovations' ``log N(nu_k; 0, S_k)`` (the prediction-error decomposition: Schweppe 1965,
+"Evaluation of likelihood functions for Gaussian signals", IEEE Trans. Inf. Theory 11(1);
+Mehra 1970, "On the identification of variances and adaptive Kalman filtering", IEEE TAC
+15(2)), which every update's Innovation carries (``log_likelihood``). It is summed over the
+runs' replays (awareness.tuning.replay) and maximised over the log of the parameters
+(scipy.optimize: bounded Brent in one parameter, L-BFGS-B in more), within ``decades`` of the
+start on either side.
+
+Confidence: the inverse of the Hessian of the negative log-likelihood in ``ln(parameter)``
+(central differences at the optimum) is the asymptotic covariance of the estimate (the
+Cramer-Rao bound, attained by the maximum-likelihood estimate); ``exp(+/- z se)`` is then a
+factor interval. A parameter whose curvature cannot bound it within a factor of 10 at 95 %
+(``se > ln(10) / 1.96``) is reported "not identified" by these data, with the log-likelihood
+change from a tenth to ten times its value beside it (for the gyro's rate random walk in a
+short run: the bias walks 1.3e-8 rad/s in 30 min, hidden below the angle random walk until
+the Allan deviations cross, ``sqrt(3) sigma_v / sigma_u``, 47 h for the default gyro).
+
+Consistency (:func:`consistency`): the mean NIS of each stream over every accepted update of
+the runs, and the mean NEES of each state block over samples ``nees_every_s`` apart, each
+against the two-sided chi-square band of its count (awareness.harness.consistency.anees_band).
+The NIS of a consistent filter is white, so the NIS band is exact; the NEES samples are
+correlated in time (the attitude error over tens of seconds, the gyro bias's and the SoC's
+over the run), which makes the pooled band too narrow for the slow blocks: the attitude block,
+sampled every 120 s, is the one to judge by.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, stats
+
+from awareness.harness.consistency import Band, anees_band
+from awareness.tuning.replay import (
+    PARAMETERS,
+    RunData,
+    nominal_parameters,
+    replay,
+    resolve_parameters,
+    truth_parameters,
+)
+
+__all__ = [
+    "DEFAULT_PARAMETERS",
+    "Consistency",
+    "Fit",
+    "Tuning",
+    "consistency",
+    "fit",
+    "format_tuning",
+    "log_likelihood",
+    "tune",
+]
+
+#: What :func:`tune` fits when not told: every noise figure of the filter that the data can
+#: hold (the attitude filter's all four, the rate random walk reported not identified in a
+#: short run; the SoC filter's current noise: its bias walk and resistance allowance are model
+#: allowances the fault-free truth does not have, which a fit would push to the bound).
+DEFAULT_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "attitude": ("sigma_v_rad_sqrt_s", "sigma_u_rad_s1p5", "sigma_cross_rad", "sigma_about_rad"),
+    "soc": ("current_sigma_a",),
+}
+
+#: Step [ln] of the central differences of the Hessian (5 %: well above the objective's
+#: rounding, 1e-9 of some 1e4, and well inside its curvature's scale).
+_HESSIAN_STEP = 0.05
+#: A standard error of ln(parameter) beyond this cannot bound the parameter within a factor of
+#: 10 at 95 %: "not identified".
+_SE_IDENTIFIED = math.log(10.0) / 1.96
+
+
+@dataclass(frozen=True)
+class Fit:
+    """A maximum-likelihood fit of ``names`` (the other figures at ``start``'s values):
+    ``values`` at the optimum, ``se_ln`` the standard error of each ``ln(value)`` (inf: not
+    identified), the total log-likelihood at the start and at the fit, the log-likelihood change
+    from the fit to a tenth and to ten times each not-identified value, the number of replays
+    of all the runs, and whether a value ended at its bound."""
+
+    filter: str
+    names: tuple[str, ...]
+    start: dict[str, float]
+    values: dict[str, float]
+    se_ln: dict[str, float]
+    log_likelihood_start: float
+    log_likelihood: float
+    flat: dict[str, tuple[float, float]]
+    evaluations: int
+    at_bound: dict[str, bool]
+
+    def identified(self, name: str) -> bool:
+        return math.isfinite(self.se_ln[name]) and self.se_ln[name] <= _SE_IDENTIFIED
+
+    def factor(self, name: str, probability: float = 0.95) -> float:
+        """The factor ``f`` with the value in ``[v / f, v f]`` at ``probability`` (inf: not
+        identified)."""
+        z = float(stats.norm.ppf(0.5 + probability / 2.0))
+        return math.exp(z * self.se_ln[name]) if math.isfinite(self.se_ln[name]) else math.inf
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """Mean NIS per stream and mean NEES per state block over the runs, each with its band."""
+
+    nis: dict[str, tuple[float, Band]]
+    nees: dict[str, tuple[float, Band]]
+
+    def inside(self) -> dict[str, bool]:
+        """Per ``"NIS <stream>"`` and ``"NEES <block>"``: inside its band."""
+        out = {f"NIS {k}": b.contains(m) for k, (m, b) in self.nis.items()}
+        out.update({f"NEES {k}": b.contains(m) for k, (m, b) in self.nees.items()})
+        return out
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """:func:`tune`'s result: the truth's and the nominal figures, the start (the nominal with
+    the fitted ones mis-set), the fit, and the consistency at the start and after the fit."""
+
+    filter: str
+    truth: dict[str, float]
+    nominal: dict[str, float]
+    fit: Fit
+    before: Consistency
+    after: Consistency
+    runs: int
+    duration_s: float
+
+
+class _Objective:
+    """The negative total log-likelihood of ``names`` at ``ln`` values, the others fixed,
+    memoised (the optimiser and the Hessian revisit points)."""
+
+    def __init__(self, runs: Sequence[RunData], filter: str, names, fixed, **kw) -> None:
+        self.runs, self.filter, self.names, self.fixed, self.kw = runs, filter, names, fixed, kw
+        self.cache: dict[tuple[float, ...], float] = {}
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        return {**self.fixed, **{n: math.exp(v) for n, v in zip(self.names, x, strict=True)}}
+
+    def __call__(self, x) -> float:
+        key = tuple(float(v) for v in np.atleast_1d(x))
+        if key not in self.cache:
+            self.cache[key] = -log_likelihood(self.runs, self.filter, self.values(key), **self.kw)
+        return self.cache[key]
+
+
+def log_likelihood(
+    runs: Sequence[RunData],
+    filter: str,
+    values: Mapping[str, float] | None = None,
+    gate_probability: float | None = None,
+) -> float:
+    """The innovations' total Gaussian log-likelihood over ``runs`` replayed through
+    ``filter`` with ``values`` over the nominal figures (awareness.tuning.replay.replay)."""
+    _check_runs(runs)
+    return float(
+        sum(
+            replay(run, filter, values, gate_probability=gate_probability).log_likelihood
+            for run in runs
+        )
+    )
+
+
+def fit(
+    runs: Sequence[RunData],
+    filter: str,
+    names: Sequence[str] | None = None,
+    start: Mapping[str, float] | None = None,
+    *,
+    decades: float = 2.0,
+    gate_probability: float | None = None,
+) -> Fit:
+    """Maximise the log-likelihood over ``names`` (default :data:`DEFAULT_PARAMETERS`) from
+    ``start`` (default: the nominal figures; those not fitted stay at it), each within
+    ``decades`` of its start (module docstring)."""
+    _check_runs(runs)
+    names = tuple(DEFAULT_PARAMETERS.get(filter, ()) if names is None else names)
+    p0 = resolve_parameters(runs[0], filter, start or {})  # checks the filter and the names
+    _check_names(names, p0, filter)
+    if not (math.isfinite(decades) and decades > 0.0):
+        raise ValueError(f"decades: must be a finite number > 0, got {decades!r}")
+    fixed = {k: v for k, v in p0.items() if k not in names}
+    f = _Objective(runs, filter, names, fixed, gate_probability=gate_probability)
+    x0 = np.log([p0[n] for n in names])
+    half = decades * math.log(10.0)
+    bounds = [(x - half, x + half) for x in x0]
+    x = _minimise(f, x0, bounds)
+    se = _standard_errors(f, x)
+    values = f.values(x)
+    flat = {}
+    for i, n in enumerate(names):
+        if not (math.isfinite(se[i]) and se[i] <= _SE_IDENTIFIED):
+            lo, hi = x.copy(), x.copy()
+            lo[i] -= math.log(10.0)
+            hi[i] += math.log(10.0)
+            flat[n] = (f(x) - f(lo), f(x) - f(hi))  # log-likelihood changes (<= 0 at a max)
+    return Fit(
+        filter=filter,
+        names=names,
+        start={n: p0[n] for n in names},
+        values={n: values[n] for n in names},
+        se_ln=dict(zip(names, se, strict=True)),
+        log_likelihood_start=-f(x0),
+        log_likelihood=-f(x),
+        flat=flat,
+        evaluations=len(f.cache),
+        at_bound={
+            n: bool(min(abs(x[i] - lo), abs(x[i] - hi)) < 1e-3)
+            for i, (n, (lo, hi)) in enumerate(zip(names, bounds, strict=True))
+        },
+    )
+
+
+def _minimise(f: _Objective, x0: np.ndarray, bounds: list[tuple[float, float]]) -> np.ndarray:
+    """The minimum of ``f`` within ``bounds``: bounded Brent in one dimension (to 1e-3 in
+    ln), L-BFGS-B with forward differences of 1e-3 in ln otherwise."""
+    if x0.size == 1:
+        r = optimize.minimize_scalar(
+            lambda v: f([v]), bounds=bounds[0], method="bounded", options={"xatol": 1e-3}
+        )
+        return np.array([r.x])
+    r = optimize.minimize(
+        f, x0, method="L-BFGS-B", bounds=bounds, options={"eps": 1e-3, "maxiter": 100}
+    )
+    return np.asarray(r.x, dtype=float)
+
+
+def _standard_errors(f: _Objective, x: np.ndarray) -> np.ndarray:
+    """Standard errors of ``x`` (ln) from the inverse Hessian of ``f`` by central differences;
+    a parameter of too little curvature (not identified) gets inf and is left out of the
+    inversion of the others' block."""
+    H = _hessian(f, x, _HESSIAN_STEP)
+    se = np.full(x.size, math.inf)
+    keep = np.flatnonzero(np.diag(H) > 1.0 / _SE_IDENTIFIED**2)
+    while keep.size:
+        block = H[np.ix_(keep, keep)]
+        try:
+            np.linalg.cholesky(block)
+        except np.linalg.LinAlgError:
+            keep = keep[np.argsort(np.diag(H)[keep])[1:]]  # drop the flattest and retry
+            continue
+        se[keep] = np.sqrt(np.diag(np.linalg.inv(block)))
+        break
+    return se
+
+
+def _hessian(f: _Objective, x: np.ndarray, h: float) -> np.ndarray:
+    """Central-difference Hessian of ``f`` at ``x`` with step ``h`` in every coordinate."""
+    n = x.size
+    H = np.empty((n, n))
+    f0 = f(x)
+
+    def at(*steps: tuple[int, float]) -> float:
+        y = x.copy()
+        for i, s in steps:
+            y[i] += s
+        return f(y)
+
+    for i in range(n):
+        H[i, i] = (at((i, h)) - 2.0 * f0 + at((i, -h))) / (h * h)
+        for j in range(i):
+            H[i, j] = H[j, i] = (
+                at((i, h), (j, h))
+                - at((i, h), (j, -h))
+                - at((i, -h), (j, h))
+                + at((i, -h), (j, -h))
+            ) / (4.0 * h * h)
+    return H
+
+
+def consistency(
+    runs: Sequence[RunData],
+    filter: str,
+    values: Mapping[str, float] | None = None,
+    *,
+    nees_every_s: float = 120.0,
+    skip_s: float = 300.0,
+    probability: float = 0.95,
+    gate_probability: float | None = None,
+) -> Consistency:
+    """Mean NIS per stream and mean NEES per state block over the replays of ``runs`` with
+    ``values`` (module docstring), NEES sampled every ``nees_every_s`` after ``skip_s``."""
+    _check_runs(runs)
+    reps = [
+        replay(
+            run,
+            filter,
+            values,
+            gate_probability=gate_probability,
+            nees_every_s=nees_every_s,
+            skip_s=skip_s,
+        )
+        for run in runs
+    ]
+    return Consistency(
+        nis=_pooled([r.nis for r in reps], reps[0].nis_dof, probability),
+        nees=_pooled([r.nees for r in reps], reps[0].nees_dof, probability),
+    )
+
+
+def _pooled(
+    parts: list[dict[str, np.ndarray]], dof: dict[str, int], probability: float
+) -> dict[str, tuple[float, Band]]:
+    """Per key: the mean of the values of every part, with the band of their count."""
+    out = {}
+    for key, d in dof.items():
+        v = np.concatenate([p[key] for p in parts if key in p])
+        if v.size:
+            out[key] = (float(v.mean()), anees_band(v.size, d, probability))
+    return out
+
+
+def tune(
+    runs: Sequence[RunData],
+    filter: str,
+    names: Sequence[str] | None = None,
+    mis_set: float = 10.0,
+    *,
+    decades: float = 2.0,
+    nees_every_s: float = 120.0,
+    skip_s: float = 300.0,
+) -> Tuning:
+    """Start the fitted figures ``names`` at ``mis_set`` times their nominal values, fit them
+    (:func:`fit`) and measure the consistency before and after (:func:`consistency`)."""
+    _check_runs(runs)
+    try:
+        factor = float(mis_set)
+    except (TypeError, ValueError):
+        raise ValueError(f"mis_set: must be a finite number > 0, got {mis_set!r}") from None
+    if not (math.isfinite(factor) and factor > 0.0):
+        raise ValueError(f"mis_set: must be a finite number > 0, got {mis_set!r}")
+    run = runs[0]
+    nominal = nominal_parameters(run.design, run.estimation, filter)
+    names = tuple(DEFAULT_PARAMETERS[filter] if names is None else names)
+    _check_names(names, nominal, filter)
+    start = {n: nominal[n] * factor for n in names}
+    result = fit(runs, filter, names, start, decades=decades)
+    kw = {"nees_every_s": nees_every_s, "skip_s": skip_s}
+    return Tuning(
+        filter=filter,
+        truth=truth_parameters(run.design, run.estimation, filter),
+        nominal=nominal,
+        fit=result,
+        before=consistency(runs, filter, start, **kw),
+        after=consistency(runs, filter, result.values, **kw),
+        runs=len(runs),
+        duration_s=run.duration_s,
+    )
+
+
+def _check_names(names: tuple[str, ...], known: Mapping[str, float], filter: str) -> None:
+    """At least one name, each once, each one of ``filter``'s parameters (ValueError)."""
+    if not names:
+        raise ValueError("names: at least one parameter to fit")
+    for n in names:
+        if n not in known:
+            raise ValueError(
+                f"parameter {n!r}: not one of the {filter} filter's; one of {sorted(known)}"
+            )
+    if len(set(names)) != len(names):
+        raise ValueError(f"names: each parameter once, got {list(names)}")
+
+
+def _check_runs(runs: Sequence[RunData]) -> None:
+    if not runs:
+        raise ValueError("runs: at least one recorded run is needed (replay.record_runs)")
+
+
+def format_tuning(t: Tuning) -> str:
+    """The fitted values against the truth with their 95 % factor, and NIS and NEES before and
+    after against their bands, as text."""
+    f = t.fit
+    lines = [
+        f"{t.filter} filter: {t.runs} run(s) of {t.duration_s:g} s; {f.evaluations} replays; "
+        f"log-likelihood {f.log_likelihood_start:.1f} at the start, {f.log_likelihood:.1f} fitted",
+        "",
+        f"{'parameter':<22} {'truth':>10} {'start':>10} {'fitted':>10} {'fit/truth':>9}  95 %",
+    ]
+    for n in f.names:
+        truth, v = t.truth[n], f.values[n]
+        ratio = f"{v / truth:9.3f}" if truth > 0.0 else f"{'-':>9}"
+        if f.identified(n):
+            conf = f"x/ {f.factor(n):.3f}"
+        else:
+            lo, hi = f.flat[n]
+            conf = f"not identified (log-lik. {lo:+.2f} at /10, {hi:+.2f} at x10)"
+        if f.at_bound[n]:
+            conf += " (at its bound)"
+        lines.append(f"{n:<22} {truth:10.4g} {f.start[n]:10.4g} {v:10.4g} {ratio}  {conf}")
+    lines += ["", f"{'consistency (mean)':<26} {'before':>14} {'after':>14}  95 % band (after)"]
+    for label, (mb, bb), (ma, ba) in _consistency_rows(t.before, t.after):
+        lines.append(
+            f"{label:<26} {mb:9.4g} {_side(mb, bb):>4} {ma:9.4g} {_side(ma, ba):>4}  "
+            f"[{ba.lo:.4g}, {ba.hi:.4g}] of {ba.count}"
+        )
+    lines += ["", *(f"{n}: {PARAMETERS[n].doc}" for n in f.names)]
+    return "\n".join(lines)
+
+
+def _side(mean: float, band: Band) -> str:
+    """ "in", or "low" / "high" of the band."""
+    return "in" if band.contains(mean) else ("low" if mean < band.lo else "high")
+
+
+def _consistency_rows(before: Consistency, after: Consistency):
+    """``(label, before's (mean, band), after's)`` of every NIS stream and NEES block."""
+    for kind, b, a in (("NIS", before.nis, after.nis), ("NEES", before.nees, after.nees)):
+        for key in b:
+            if key in a:
+                yield f"{kind} {key} (dof {b[key][1].dof})", b[key], a[key]
