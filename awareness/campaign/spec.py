@@ -611,12 +611,16 @@ def _perpendicular(e: Mapping, where: str, rule) -> tuple[float, float, float] |
     return xs  # type: ignore[return-value]
 
 
-def _probe(table: dict, where: str) -> FaultSpec:
-    """faults.spec's validation of one fault table, its errors renamed to ``where``."""
+def _probe(table: dict, where: str, rename: tuple[str, str] | None = None) -> FaultSpec:
+    """faults.spec's validation of one fault table at path ``where``; ``rename``: (prefix,
+    replacement) of the message (``faults.kinds[1].magnitude`` -> ``...magnitude.high``)."""
     try:
         return FaultSpec.from_dict(table, where, default_id="probe")
     except FaultSpecError as exc:
-        raise CampaignSpecError(str(exc)) from None
+        msg = str(exc)
+        if rename is not None and msg.startswith(rename[0]):
+            msg = rename[1] + msg[len(rename[0]) :]
+        raise CampaignSpecError(msg) from None
 
 
 def _check_fault_values(c: FaultChoice, where: str) -> None:
@@ -626,26 +630,28 @@ def _check_fault_values(c: FaultChoice, where: str) -> None:
     base: dict[str, Any] = {"target": c.targets[0], "kind": c.kind, "onset": 0.0}
     if c.kind == "gyro_axis_failure":
         base["axis"] = c.axes[0]
+    if rule is None and c.magnitude is not None:
+        _probe({**base, "magnitude": 1.0}, where)  # "takes no magnitude"
     for key in ("probability", "ramp", "duration"):
         d = getattr(c, key)
         if d is not None:
             base[key] = d.probes()[0][1]
     if rule is not None and c.magnitude is None:
         _probe(base, where)  # "magnitude: required for kind ..."
-    checks = [(key, getattr(c, key)) for key in ("magnitude", "probability", "ramp", "duration")]
-    for key, d in checks:
+    for key in ("magnitude", "probability", "ramp", "duration"):
+        d = getattr(c, key)
         if d is None:
             continue
         for param, v in d.probes():
             value: Any = v
             if key == "magnitude" and rule is not None and rule.shape == "vector3":
                 value = [float(v), 0.0, 0.0]  # the norm along one axis
+            name = f"{where}.{key}"
             _probe(
                 {**base, key: value},
-                f"{where}.{key}.{param}" if d.kind != "fixed" else f"{where}.{key}",
+                where,
+                None if d.kind == "fixed" else (name, f"{name}.{param}"),
             )
-    if rule is None and c.magnitude is not None:
-        _probe({**base, "magnitude": 1.0}, where)  # "takes no magnitude"
 
 
 def _check_dispersions(spec: CampaignSpec, base: Scenario) -> None:
