@@ -1,7 +1,11 @@
 """Uncertainty propagation (issue 20): linearisation, the unscented transform and Monte Carlo
 through a model or a chain of models (:mod:`.propagate`), the paper's three chains built from the
 toolkit's own models (:mod:`.chains`), their figures (:mod:`.plots`) and ``awareness propagate``
-(:mod:`.cli`). DESIGN.md, "What it is for" (3); paper Example ex:navigation-uncertainty."""
+(:mod:`.cli`). DESIGN.md, "What it is for" (3); paper Example ex:navigation-uncertainty.
+
+The entry point is ``from awareness.uncertainty.propagate import propagate`` (not re-exported
+here: the function would hide its module of the same name).
+"""
 
 from awareness.uncertainty.propagate import (
     METHODS,
@@ -11,11 +15,6 @@ from awareness.uncertainty.propagate import (
     Propagation,
     StageResult,
     TailProbability,
-    linearised,
-    monte_carlo,
-    numerical_jacobian,
-    propagate,
-    unscented,
 )
 
 __all__ = [
@@ -26,9 +25,4 @@ __all__ = [
     "Propagation",
     "StageResult",
     "TailProbability",
-    "linearised",
-    "monte_carlo",
-    "numerical_jacobian",
-    "propagate",
-    "unscented",
 ]
