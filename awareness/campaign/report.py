@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from awareness.campaign import score
 from awareness.campaign.store import CampaignStore, CampaignStoreError
@@ -132,6 +133,9 @@ def figure_latency(lat: Mapping[str, np.ndarray]) -> Figure:
             label=f"{kind} (n={len(x)})",
         )
     ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("latency [s] (log; 0 drawn at 0.1 s)")
     ax.set_ylabel("fraction of detected runs [-]")
     ax.set_ylim(0, 1.02)
@@ -217,9 +221,10 @@ def figure_nis(rows: Sequence[Mapping], confidence: float) -> Figure:
     x = np.arange(len(rows))
     v = np.array([r["nis_per_dof"] for r in rows])
     ax.bar(x, np.array([r["band_hi"] - r["band_lo"] for r in rows]), bottom=[r["band_lo"] for r in rows],
-           color="0.85", label="band of a consistent filter")  # fmt: skip
+           width=0.5, color="0.85", label="band of a consistent filter")  # fmt: skip
     ax.plot(x, v, "o", color="C0", label="measured")
     ax.axhline(1.0, color="0.5", lw=0.8)
+    ax.set_xlim(-0.75, len(rows) - 0.25)
     ax.set_xticks(x, [f"{r['sensor']}\n({r['updates']} updates)" for r in rows], fontsize=8)
     ax.set_ylabel("NIS / dof [-] (1: consistent)")
     ax.set_title(title, fontsize=10)
