@@ -386,9 +386,9 @@ def link_case(
             + (f"held at the planned {planned:.4g} bit/s" if planned else "of eq:data-rate")
         ),
         note=(
-            f"Held at the planned rate, a pointing loss below the {link.margin_db:g} dB margin "
-            "only lowers the delivered Eb/N0; the frame error rate stays near 0 and so does the "
-            "throughput's spread."
+            f"Held at the planned rate, the link keeps its throughput while the pointing loss "
+            f"stays below the {link.margin_db:g} dB margin (it only lowers the delivered Eb/N0) "
+            "and loses nearly all of it beyond, down the code's frame-error waterfall."
             if planned
             else "The rate follows the realised C/N0 (eq:data-rate): the throughput falls with "
             "the pointing loss, never rises above its on-boresight value."
