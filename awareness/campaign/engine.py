@@ -277,8 +277,9 @@ class _Done:
         return self.value
 
 
-class _Pool:
-    """A local pool of reused worker processes."""
+class LocalPool:
+    """A local pool of ``workers`` reused worker processes (spawn context; each ignores
+    Ctrl-C, which the campaign process handles, and exits if the campaign process dies)."""
 
     def __init__(self, workers: int) -> None:
         ctx = multiprocessing.get_context("spawn")
@@ -290,8 +291,12 @@ class _Pool:
         )
         self.window = 2 * workers
 
+    def call(self, fn: Callable, *args: Any):
+        """``fn(*args)`` in a worker: a concurrent.futures.Future (``fn`` importable)."""
+        return self.executor.submit(fn, *args)
+
     def submit(self, tasks, fork):
-        return self.executor.submit(execute_group, tasks, fork)
+        return self.call(execute_group, tasks, fork)
 
     def wait_any(self, pending):
         return wait_futures(pending, return_when=FIRST_COMPLETED).done
@@ -349,7 +354,7 @@ def _backend(workers: int, scheduler: Any):
         return _Dask(scheduler, max(1, workers))
     if workers == 0:
         return _Serial()
-    return _Pool(workers)
+    return LocalPool(workers)
 
 
 def default_workers() -> int:
@@ -487,7 +492,7 @@ def _run_all(spec, base, store, done, workers, scheduler, progress, fork, result
     tasks = ([RunTask(plan_run(spec, base, i), base, spec.knowledge, spec.duration_s) for i in g]
              for g in groups_of(spec, todo, fork))  # fmt: skip
     if workers and scheduler is None:
-        _warm_up()
+        warm_up_kernels()
     bar = _bar(spec, len(rows), progress)
     _postfix(bar, rows)
     backend = _backend(workers, scheduler)
@@ -574,7 +579,7 @@ def _postfix(bar, rows: list[dict]) -> None:
     bar.set_postfix_str(f"Pd={pd} FA/h={fa} failed={s['failed']}", refresh=False)
 
 
-def _warm_up() -> None:
+def warm_up_kernels() -> None:
     """The numba cache filled before the workers start (in parallel, on a machine's first
     campaign), so that they load the kernels instead of each compiling them."""
     try:
@@ -599,6 +604,7 @@ def _warm_up() -> None:
 __all__ = [
     "CampaignInterrupted",
     "CampaignResult",
+    "LocalPool",
     "RunTask",
     "default_workers",
     "execute_group",
