@@ -3,26 +3,7 @@ through a model or a chain of models (:mod:`.propagate`), the paper's three chai
 toolkit's own models (:mod:`.chains`), their figures (:mod:`.plots`) and ``awareness propagate``
 (:mod:`.cli`). DESIGN.md, "What it is for" (3); paper Example ex:navigation-uncertainty.
 
-The entry point is ``from awareness.uncertainty.propagate import propagate`` (not re-exported
-here: the function would hide its module of the same name).
+Import from the modules (``from awareness.uncertainty.propagate import propagate, Chain,
+Model``): this package imports nothing, so that the command line can build its parser from
+:mod:`.catalog` without loading filterpy, scipy and the flight software.
 """
-
-from awareness.uncertainty.propagate import (
-    METHODS,
-    Chain,
-    Distribution,
-    Model,
-    Propagation,
-    StageResult,
-    TailProbability,
-)
-
-__all__ = [
-    "METHODS",
-    "Chain",
-    "Distribution",
-    "Model",
-    "Propagation",
-    "StageResult",
-    "TailProbability",
-]

@@ -36,6 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from awareness.onboard.navigation import plan_tcm
 from awareness.onboard.pointing import best_sun_direction_b, best_wing_angle_rad
+from awareness.uncertainty.catalog import CHAIN_KEYS, RATE_MODES
 from awareness.uncertainty.propagate import Chain, Model
 from sim.models import comms as C
 from sim.models import power as P
@@ -45,6 +46,7 @@ from sim.models.frames import unit
 
 __all__ = [
     "CASES",
+    "RATE_MODES",
     "ChainCase",
     "SpacecraftContext",
     "TailQuestion",
@@ -59,13 +61,6 @@ __all__ = [
     "spacecraft_context",
     "tcm_case",
 ]
-
-#: The rate modes of chain (a): ``"planned"`` (the toolkit's link: the rate planned before the
-#: pass from the predicted C/N0 on boresight and held, sim.models.comms docstring, so that a
-#: pointing loss lowers the delivered Eb/N0 and the ARQ term acts), ``"adaptive"`` (eq:data-rate
-#: evaluated at the realised C/N0, the paper's low-fidelity reading: the rate follows the loss and
-#: the delivered Eb/N0 stays at the required one plus the margin).
-RATE_MODES: tuple[str, ...] = ("planned", "adaptive")
 
 
 # --------------------------------------------------------------------------------------------
@@ -774,8 +769,10 @@ def recharge_case(
     )
 
 
-#: The chains by their CLI name.
+#: The chains by their CLI name (the keys are :data:`awareness.uncertainty.catalog.CHAIN_KEYS`).
 CASES = {"link": link_case, "tcm": tcm_case, "recharge": recharge_case}
+if tuple(CASES) != CHAIN_KEYS:  # the catalog is what the command line offers
+    raise ImportError(f"awareness.uncertainty.catalog.CHAIN_KEYS {CHAIN_KEYS} != {tuple(CASES)}")
 
 
 def build_case(key: str, scenario=None, **settings) -> ChainCase:

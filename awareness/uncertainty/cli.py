@@ -16,11 +16,13 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from awareness.uncertainty.catalog import CHAIN_KEYS, RATE_MODES
 
-from awareness.uncertainty.chains import CASES, RATE_MODES, ChainCase, build_case
-from awareness.uncertainty.propagate import METHOD_LABELS, METHODS, Propagation, propagate
+if TYPE_CHECKING:  # the models are imported by main(), not by the parser (catalog docstring)
+    from awareness.uncertainty.chains import ChainCase
+    from awareness.uncertainty.propagate import Propagation
 
 __all__ = ["SIGMA_KEYS", "add_arguments", "main", "report"]
 
@@ -63,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``propagate`` sub-command's arguments (on its sub-parser)."""
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = EXAMPLES
-    parser.add_argument("chain", choices=[*CASES, "all"], help="which chain (or all three)")
+    parser.add_argument("chain", choices=[*CHAIN_KEYS, "all"], help="which chain (or all three)")
     parser.add_argument(
         "--samples", type=int, default=10_000, help="Monte Carlo samples (default 10000)"
     )
@@ -124,7 +126,7 @@ def _sigma_settings(keys: list[str], items: list[str]) -> dict[str, dict[str, fl
 
 
 def _settings(args: argparse.Namespace) -> dict[str, dict]:
-    keys = list(CASES) if args.chain == "all" else [args.chain]
+    keys = list(CHAIN_KEYS) if args.chain == "all" else [args.chain]
     settings = _sigma_settings(keys, list(args.sigma))
     link_only = args.offset_deg != 0.0 or args.rate != "planned"
     if link_only and "link" not in keys:
@@ -142,8 +144,8 @@ def _settings(args: argparse.Namespace) -> dict[str, dict]:
     return settings
 
 
-def _cells(x: np.ndarray) -> list[str]:
-    return [f"{v:.6g}" for v in np.asarray(x, dtype=float).tolist()]
+def _cells(x) -> list[str]:
+    return [f"{float(v):.6g}" for v in x]
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -166,6 +168,8 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
 
 def report(result: Propagation, case: ChainCase, confidence: float, seed: int) -> tuple[str, dict]:
     """The printed report of one chain, and the same numbers as a JSON-ready dict."""
+    from awareness.uncertainty.propagate import METHOD_LABELS, METHODS
+
     pct = f"{100 * confidence:g} %"
     header = ["stage", "quantity [unit]"]
     for m in METHODS:
@@ -254,6 +258,8 @@ def report(result: Propagation, case: ChainCase, confidence: float, seed: int) -
 
 def main(args: argparse.Namespace) -> int:
     """Run ``awareness propagate`` from parsed ``args``; the exit code."""
+    from awareness.uncertainty.chains import build_case, spacecraft_context
+    from awareness.uncertainty.propagate import propagate
     from sim.errors import InputError
     from sim.scenario import load_scenario
 
@@ -264,8 +270,6 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, InputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from awareness.uncertainty.chains import spacecraft_context
-
     seed = args.seed if args.seed is not None else spacecraft_context(scenario).scenario.run.seed
     out = Path(args.out)
     if not args.no_plots:
