@@ -14,19 +14,26 @@ start on either side.
 Confidence: the inverse of the Hessian of the negative log-likelihood in ``ln(parameter)``
 (central differences at the optimum) is the asymptotic covariance of the estimate (the
 Cramer-Rao bound, attained by the maximum-likelihood estimate); ``exp(+/- z se)`` is then a
-factor interval. A parameter whose curvature cannot bound it within a factor of 10 at 95 %
-(``se > ln(10) / 1.96``) is reported "not identified" by these data, with the log-likelihood
-change from a tenth to ten times its value beside it (for the gyro's rate random walk in a
-short run: the bias walks 1.3e-8 rad/s in 30 min, hidden below the angle random walk until
-the Allan deviations cross, ``sqrt(3) sigma_v / sigma_u``, 47 h for the default gyro).
+factor interval. Whether the data hold a parameter at all is read from the likelihood itself,
+not from its curvature (which a flat, bumpy likelihood can make look finite): the parameter is
+"identified" when the log-likelihood falls by more than ``chi2(1).ppf(0.95) / 2 = 1.92`` at a
+tenth and at ten times the fitted value (the others held: the likelihood-ratio interval at
+95 % lies within a factor of 10 each way). Else it is reported "not identified", with those
+two changes. The gyro's rate random walk in a short run is the case in point: the bias walks
+1.3e-8 rad/s in 30 min, its effect on the attitude between two tracker updates a second apart
+is 1e-8 rad against the tracker's 2e-4, and it is hidden below the angle random walk until
+their Allan deviations cross at ``tau = sqrt(3) sigma_v / sigma_u`` (IEEE Std 952-1997, Annex
+C: ``sigma_v / sqrt(tau) = sigma_u sqrt(tau / 3)``), 47 h for the default gyro.
 
 Consistency (:func:`consistency`): the mean NIS of each stream over every accepted update of
 the runs, and the mean NEES of each state block over samples ``nees_every_s`` apart, each
-against the two-sided chi-square band of its count (awareness.harness.consistency.anees_band).
-The NIS of a consistent filter is white, so the NIS band is exact; the NEES samples are
+against the two-sided chi-square band of the mean (awareness.harness.consistency.anees_band).
+The NIS of a consistent filter is white, so its band takes every update. The NEES samples are
 correlated in time (the attitude error over tens of seconds, the gyro bias's and the SoC's
-over the run), which makes the pooled band too narrow for the slow blocks: the attitude block,
-sampled every 120 s, is the one to judge by.
+over the run), so their band takes the effective number of independent samples of an AR(1)
+sequence, ``n (1 - rho) / (1 + rho)`` with ``rho`` the samples' lag-one autocorrelation within
+the runs (Wilks 2011, *Statistical Methods in the Atmospheric Sciences*, 3rd ed., eq. 5.12),
+at least one per run.
 """
 
 from __future__ import annotations
@@ -54,6 +61,7 @@ __all__ = [
     "Fit",
     "Tuning",
     "consistency",
+    "effective_count",
     "fit",
     "format_tuning",
     "log_likelihood",
@@ -61,29 +69,33 @@ __all__ = [
 ]
 
 #: What :func:`tune` fits when not told: every noise figure of the filter that the data can
-#: hold (the attitude filter's all four, the rate random walk reported not identified in a
-#: short run; the SoC filter's current noise: its bias walk and resistance allowance are model
-#: allowances the fault-free truth does not have, which a fit would push to the bound).
+#: hold. The attitude filter's all four (the rate random walk reported not identified in a
+#: short run). The SoC filter's current noise and its voltage model's resistance allowance:
+#: with the allowance left at its ``[estimation]`` 0.03 the voltage NIS stays conservative
+#: (0.85 over 2 x 30 min, README "Consistency"), whatever the current noise; the bias walk
+#: (the truth's current sensor has no bias) is not identified, and left out.
 DEFAULT_PARAMETERS: dict[str, tuple[str, ...]] = {
     "attitude": ("sigma_v_rad_sqrt_s", "sigma_u_rad_s1p5", "sigma_cross_rad", "sigma_about_rad"),
-    "soc": ("current_sigma_a",),
+    "soc": ("current_sigma_a", "resistance_rel_sigma"),
 }
 
 #: Step [ln] of the central differences of the Hessian (5 %: well above the objective's
 #: rounding, 1e-9 of some 1e4, and well inside its curvature's scale).
 _HESSIAN_STEP = 0.05
-#: A standard error of ln(parameter) beyond this cannot bound the parameter within a factor of
-#: 10 at 95 %: "not identified".
-_SE_IDENTIFIED = math.log(10.0) / 1.96
+#: Half the 95 % point of chi-square(1): the log-likelihood ratio of a 95 % interval.
+_LR_95 = float(stats.chi2.ppf(0.95, 1)) / 2.0
+#: A curvature of -log-likelihood in ln(parameter) below this leaves a standard error beyond a
+#: factor of 10 at 95 %: that parameter is left out of the Hessian's inversion.
+_MIN_CURVATURE = (1.96 / math.log(10.0)) ** 2
 
 
 @dataclass(frozen=True)
 class Fit:
     """A maximum-likelihood fit of ``names`` (the other figures at ``start``'s values):
-    ``values`` at the optimum, ``se_ln`` the standard error of each ``ln(value)`` (inf: not
-    identified), the total log-likelihood at the start and at the fit, the log-likelihood change
-    from the fit to a tenth and to ten times each not-identified value, the number of replays
-    of all the runs, and whether a value ended at its bound."""
+    ``values`` at the optimum, ``se_ln`` the standard error of each ``ln(value)`` from the
+    curvature (inf: none), the total log-likelihood at the start and at the fit, ``ratio`` the
+    log-likelihood change from the fit to a tenth and to ten times each value (the others
+    held), the number of replays of all the runs, and whether a value ended at its bound."""
 
     filter: str
     names: tuple[str, ...]
@@ -92,12 +104,15 @@ class Fit:
     se_ln: dict[str, float]
     log_likelihood_start: float
     log_likelihood: float
-    flat: dict[str, tuple[float, float]]
+    ratio: dict[str, tuple[float, float]]
     evaluations: int
     at_bound: dict[str, bool]
 
     def identified(self, name: str) -> bool:
-        return math.isfinite(self.se_ln[name]) and self.se_ln[name] <= _SE_IDENTIFIED
+        """Whether the data hold ``name`` within a factor of 10 each way at 95 % (module
+        docstring) and the curvature gives it a standard error."""
+        lo, hi = self.ratio[name]
+        return max(lo, hi) < -_LR_95 and math.isfinite(self.se_ln[name])
 
     def factor(self, name: str, probability: float = 0.95) -> float:
         """The factor ``f`` with the value in ``[v / f, v f]`` at ``probability`` (inf: not
@@ -196,13 +211,12 @@ def fit(
     x = _minimise(f, x0, bounds)
     se = _standard_errors(f, x)
     values = f.values(x)
-    flat = {}
+    ratio = {}
     for i, n in enumerate(names):
-        if not (math.isfinite(se[i]) and se[i] <= _SE_IDENTIFIED):
-            lo, hi = x.copy(), x.copy()
-            lo[i] -= math.log(10.0)
-            hi[i] += math.log(10.0)
-            flat[n] = (f(x) - f(lo), f(x) - f(hi))  # log-likelihood changes (<= 0 at a max)
+        lo, hi = x.copy(), x.copy()
+        lo[i] -= math.log(10.0)
+        hi[i] += math.log(10.0)
+        ratio[n] = (f(x) - f(lo), f(x) - f(hi))  # log-likelihood changes (<= 0 at a maximum)
     return Fit(
         filter=filter,
         names=names,
@@ -211,10 +225,10 @@ def fit(
         se_ln=dict(zip(names, se, strict=True)),
         log_likelihood_start=-f(x0),
         log_likelihood=-f(x),
-        flat=flat,
+        ratio=ratio,
         evaluations=len(f.cache),
         at_bound={
-            n: bool(min(abs(x[i] - lo), abs(x[i] - hi)) < 1e-3)
+            n: bool(min(abs(x[i] - lo), abs(x[i] - hi)) < 1e-2)
             for i, (n, (lo, hi)) in enumerate(zip(names, bounds, strict=True))
         },
     )
@@ -240,7 +254,7 @@ def _standard_errors(f: _Objective, x: np.ndarray) -> np.ndarray:
     inversion of the others' block."""
     H = _hessian(f, x, _HESSIAN_STEP)
     se = np.full(x.size, math.inf)
-    keep = np.flatnonzero(np.diag(H) > 1.0 / _SE_IDENTIFIED**2)
+    keep = np.flatnonzero(np.diag(H) > _MIN_CURVATURE)
     while keep.size:
         block = H[np.ix_(keep, keep)]
         try:
@@ -282,7 +296,7 @@ def consistency(
     filter: str,
     values: Mapping[str, float] | None = None,
     *,
-    nees_every_s: float = 120.0,
+    nees_every_s: float = 30.0,
     skip_s: float = 300.0,
     probability: float = 0.95,
     gate_probability: float | None = None,
@@ -302,21 +316,42 @@ def consistency(
         for run in runs
     ]
     return Consistency(
-        nis=_pooled([r.nis for r in reps], reps[0].nis_dof, probability),
-        nees=_pooled([r.nees for r in reps], reps[0].nees_dof, probability),
+        nis=_pooled(
+            [{k: (v,) for k, v in r.nis.items()} for r in reps], reps[0].nis_dof, False, probability
+        ),
+        nees=_pooled([r.nees_sequences for r in reps], reps[0].nees_dof, True, probability),
     )
 
 
 def _pooled(
-    parts: list[dict[str, np.ndarray]], dof: dict[str, int], probability: float
+    parts: list[dict[str, tuple[np.ndarray, ...]]],
+    dof: dict[str, int],
+    correlated: bool,
+    probability: float,
 ) -> dict[str, tuple[float, Band]]:
-    """Per key: the mean of the values of every part, with the band of their count."""
+    """Per key: the mean of every sequence of every part (run), with the band of their count,
+    or with ``correlated`` of their effective count (:func:`effective_count`)."""
     out = {}
     for key, d in dof.items():
-        v = np.concatenate([p[key] for p in parts if key in p])
-        if v.size:
-            out[key] = (float(v.mean()), anees_band(v.size, d, probability))
+        seqs = [s for p in parts for s in p.get(key, ()) if s.size]
+        if seqs:
+            v = np.concatenate(seqs)
+            n = effective_count(seqs) if correlated else v.size
+            out[key] = (float(v.mean()), anees_band(n, d, probability))
     return out
+
+
+def effective_count(sequences: Sequence[np.ndarray]) -> int:
+    """The effective number of independent values in time-ordered ``sequences`` (one per run):
+    ``n (1 - rho) / (1 + rho)`` of an AR(1) sequence (module docstring), ``rho`` the lag-one
+    autocorrelation about the pooled mean within each sequence (clipped to [0, 0.99]), at
+    least one per sequence and at most ``n``."""
+    v = np.concatenate(sequences)
+    n, m = v.size, float(v.mean())
+    var = float(np.sum((v - m) ** 2))
+    lag = sum(float(np.sum((s[1:] - m) * (s[:-1] - m))) for s in sequences)
+    rho = min(max(lag / var, 0.0), 0.99) if var > 0.0 else 0.0
+    return int(min(n, max(len(sequences), round(n * (1.0 - rho) / (1.0 + rho)))))
 
 
 def tune(
@@ -326,7 +361,7 @@ def tune(
     mis_set: float = 10.0,
     *,
     decades: float = 2.0,
-    nees_every_s: float = 120.0,
+    nees_every_s: float = 30.0,
     skip_s: float = 300.0,
 ) -> Tuning:
     """Start the fitted figures ``names`` at ``mis_set`` times their nominal values, fit them
@@ -387,27 +422,33 @@ def format_tuning(t: Tuning) -> str:
     ]
     for n in f.names:
         truth, v = t.truth[n], f.values[n]
-        ratio = f"{v / truth:9.3f}" if truth > 0.0 else f"{'-':>9}"
+        known = math.isfinite(truth) and truth > 0.0
+        ratio = f"{v / truth:9.3f}" if known else f"{'-':>9}"
         if f.identified(n):
             conf = f"x/ {f.factor(n):.3f}"
         else:
-            lo, hi = f.flat[n]
+            lo, hi = f.ratio[n]
             conf = f"not identified (log-lik. {lo:+.2f} at /10, {hi:+.2f} at x10)"
         if f.at_bound[n]:
             conf += " (at its bound)"
-        lines.append(f"{n:<22} {truth:10.4g} {f.start[n]:10.4g} {v:10.4g} {ratio}  {conf}")
-    lines += ["", f"{'consistency (mean)':<26} {'before':>14} {'after':>14}  95 % band (after)"]
+        shown = f"{truth:10.4g}" if math.isfinite(truth) else f"{'-':>10}"
+        lines.append(f"{n:<22} {shown} {f.start[n]:10.4g} {v:10.4g} {ratio}  {conf}")
+    lines += [
+        "",
+        f"{'consistency (mean)':<26} {'before':>14} {'after':>14}  95 % band after (count; "
+        "NEES: effective)",
+    ]
     for label, (mb, bb), (ma, ba) in _consistency_rows(t.before, t.after):
         lines.append(
             f"{label:<26} {mb:9.4g} {_side(mb, bb):>4} {ma:9.4g} {_side(ma, ba):>4}  "
-            f"[{ba.lo:.4g}, {ba.hi:.4g}] of {ba.count}"
+            f"[{ba.lo:.4g}, {ba.hi:.4g}] ({ba.count})"
         )
     lines += ["", *(f"{n}: {PARAMETERS[n].doc}" for n in f.names)]
     return "\n".join(lines)
 
 
 def _side(mean: float, band: Band) -> str:
-    """ "in", or "low" / "high" of the band."""
+    """Where ``mean`` lies: "in" the band, or "low" or "high" of it."""
     return "in" if band.contains(mean) else ("low" if mean < band.lo else "high")
 
 

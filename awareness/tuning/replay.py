@@ -92,9 +92,9 @@ STAR, SUN, VOLTAGE = "star_tracker", "sun_sensor", "battery_voltage"
 class Parameter:
     """A noise figure a filter assumes: ``name`` (the field it replaces, unit in the name),
     ``filter`` (one of :data:`FILTERS`), ``doc``, and ``truth_is_nominal``: whether the truth
-    draws its noise from the design's figure (a sensor's noise), or has none of it (a model
-    allowance: the truth's current sensor has no bias, its pack's resistances are the
-    design's), the truth's value then being 0."""
+    draws its noise from the design's figure (a sensor's noise), or is a model allowance with
+    no one figure in the truth (the truth's current sensor has no bias; the voltage model's
+    error is whatever the onboard model leaves out), its truth then NaN."""
 
     name: str
     filter: str
@@ -185,14 +185,21 @@ class Replay:
     """One replay's result: the total Gaussian log-likelihood of the innovations (every update
     that has one; with the gate on, the gated ones too); ``innovations``, the accepted updates
     that have one as columns (``t_s`` [s TDB], ``sensor_id``, ``kind`` the stream kind, ``nis``,
-    ``dof``); the NEES per state block at the sampled times with its dof; and how many updates
-    the filter rejected (gated, numerical, unused: a dark sun sensor ...)."""
+    ``dof``); ``nees_sequences``, the NEES per state block at the sampled times, one time-ordered
+    sequence per independent error (the attitude filter's one; one per battery pack), with
+    ``nees_dof``; and how many updates the filter rejected (gated, numerical, unused: a dark
+    sun sensor ...)."""
 
     log_likelihood: float
     innovations: dict[str, np.ndarray]
-    nees: dict[str, np.ndarray]
+    nees_sequences: dict[str, tuple[np.ndarray, ...]]
     nees_dof: dict[str, int]
     rejected: int
+
+    @property
+    def nees(self) -> dict[str, np.ndarray]:
+        """The NEES of each state block, its sequences one after the other."""
+        return {k: np.concatenate(v) for k, v in self.nees_sequences.items()}
 
     @property
     def nis(self) -> dict[str, np.ndarray]:
@@ -441,9 +448,9 @@ def nominal_parameters(design: Any, estimation: Any, filter: str) -> dict[str, f
 
 def truth_parameters(design: Any, estimation: Any, filter: str) -> dict[str, float]:
     """The truth's values of ``filter``'s noise figures: the design's sensor figures (the truth's
-    sensors draw with them), 0 for the model allowances (:class:`Parameter`)."""
+    sensors draw with them), NaN for the model allowances (:class:`Parameter`)."""
     nominal = nominal_parameters(design, estimation, filter)
-    return {k: v if PARAMETERS[k].truth_is_nominal else 0.0 for k, v in nominal.items()}
+    return {k: v if PARAMETERS[k].truth_is_nominal else math.nan for k, v in nominal.items()}
 
 
 def resolve_parameters(run: RunData, filter: str, values: Mapping[str, float]) -> dict[str, float]:
@@ -548,7 +555,7 @@ class _Pools:
         elif not rec.accepted:
             self.rejected += 1
 
-    def result(self, nees_values: dict[str, np.ndarray], nees_dof: dict[str, int]) -> Replay:
+    def result(self, nees_values: dict[str, tuple], nees_dof: dict[str, int]) -> Replay:
         cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * 5
         innovations = {
             "t_s": np.array(cols[0], dtype=float),
@@ -596,7 +603,7 @@ def _replay_attitude(run: RunData, p, gate, every_s, t_nees) -> Replay:
     if errors:
         e, P = np.array(errors), np.array(covs)
         for name, s in _ATTITUDE_BLOCKS.items():
-            values[name] = nees(e[:, s], P[:, s, s])
+            values[name] = (nees(e[:, s], P[:, s, s]),)
             dof[name] = s.stop - s.start
     return pools.result(values, dof)
 
@@ -611,8 +618,8 @@ def _replay_soc(run: RunData, p, gate, every_s, t_nees) -> Replay:
     pools = _Pools()
     n_packs = run.truth_soc.shape[1]
     next_t = [t_nees] * n_packs
-    errors: list[float] = []
-    variances: list[float] = []
+    errors: list[list[float]] = [[] for _ in range(n_packs)]
+    variances: list[list[float]] = [[] for _ in range(n_packs)]
     for s in run.battery:
         rec = f.update(
             Measurement.trusted(s.t_s, s.sensor_id, s.value, cov[s.is_voltage], s.t_s, True)
@@ -623,12 +630,14 @@ def _replay_soc(run: RunData, p, gate, every_s, t_nees) -> Replay:
         if every_s is not None and rec.accepted and rec.nis is not None and s.t_s >= next_t[s.pack]:
             row = run.truth_row(s.t_s)
             if row is not None:
-                errors.append(run.truth_soc[row, s.pack] - float(f.soc[s.pack]))
-                variances.append(float(f.soc_sigma[s.pack]) ** 2)
+                errors[s.pack].append(run.truth_soc[row, s.pack] - float(f.soc[s.pack]))
+                variances[s.pack].append(float(f.soc_sigma[s.pack]) ** 2)
                 next_t[s.pack] = s.t_s + every_s
         f.drain()
     values, dof = {}, {}
-    if errors:
-        values["soc"] = nees(np.array(errors)[:, None], np.array(variances)[:, None, None])
+    if any(errors):
+        values["soc"] = tuple(
+            np.array(e) ** 2 / np.array(v) for e, v in zip(errors, variances, strict=True) if e
+        )
         dof["soc"] = 1
     return pools.result(values, dof)
