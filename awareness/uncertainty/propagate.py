@@ -594,7 +594,9 @@ def _from_samples(
     y: np.ndarray,
     seed: np.random.SeedSequence | None,
 ) -> Distribution:
-    cov = np.atleast_2d(np.cov(y, rowvar=False, ddof=1))
+    # shifted by the first row (the covariance does not change): a constant column is then
+    # exactly zero, not the rounding of its mean (a rate held at 6.5e5 bit/s read 4e-8)
+    cov = np.atleast_2d(np.cov(y - y[0], rowvar=False, ddof=1))
     return Distribution(method, names, units, y.mean(axis=0), cov, y, seed)
 
 
