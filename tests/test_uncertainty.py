@@ -320,7 +320,7 @@ def test_bad_models_and_wiring_are_refused():
     wrong = Model("wrong", lambda x: x[:, :1], ("a", "b"), ("m", "m"), ("y", "z"), ("1", "1"))
     with pytest.raises(ValueError, match=r"model 'wrong' must return shape \(4, 2\)"):
         monte_carlo(wrong, [0.0, 0.0], np.eye(2), 4, 0)
-    nan = Model("log", lambda x: np.log(x), ("x",), ("1",), ("y",), ("1",))
+    nan = Model("log", lambda x: np.where(x > 0, x, np.nan), ("x",), ("1",), ("y",), ("1",))
     with pytest.raises(ValueError, match="model 'log' gave a non-finite output"):
         monte_carlo(nan, [0.0], [[1.0]], 100, 0)
     badjac = Model("j", lambda x: x, ("x",), ("1",), ("y",), ("1",), jacobian=lambda x: np.eye(2))
