@@ -127,10 +127,13 @@ def test_a_pool_of_workers_gives_the_same_table(reference, tmp_path):
 
 
 def test_dask_gives_the_same_table(reference, tmp_path):
-    from distributed import Client, LocalCluster
+    from distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
-        run_campaign(_spec(), tmp_path / "dask", scheduler=client, progress=False)
+    # a scheduler's address, as for a cluster (here an in-process one, for speed)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:  # fmt: skip
+        run_campaign(
+            _spec(), tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False
+        )
     _same_tables(_table(tmp_path / "dask"), _table(reference))
 
 
@@ -320,3 +323,45 @@ def test_a_campaign_forks_its_prefix_groups_with_the_same_results(tmp_path):
     assert ha == hb
     groups = {e["group"] for e in CampaignStore(tmp_path / "fork").entries()}
     assert groups == {0, 3}
+
+
+def test_the_command_line(tmp_path, capsys):
+    import argparse
+
+    from awareness.campaign.cli import add_arguments, main
+
+    parser = argparse.ArgumentParser(prog="awareness")
+    add_arguments(
+        parser.add_subparsers(dest="command").add_parser("campaign")
+    )  # as awareness/cli.py
+    spec = tmp_path / "c.toml"
+    spec.write_text(SPEC_TOML.replace("runs = 6", "runs = 2"))
+    out = tmp_path / "out"
+
+    def cli(*extra):
+        return main(
+            parser.parse_args(
+                [
+                    "campaign",
+                    str(spec),
+                    "--out",
+                    str(out),
+                    "--workers",
+                    "0",
+                    "--no-progress",
+                    *extra,
+                ]
+            )
+        )
+
+    assert cli("--duration", "100") == 0
+    printed = capsys.readouterr().out
+    assert "2 of 2 runs" in printed and f"report: {out}/report/report.html" in printed
+    assert (out / "report" / "detection.png").exists()
+    assert cli("--duration", "120") == 2  # a changed spec: refused, nothing run
+    assert "the spec changed" in capsys.readouterr().err
+    assert cli("--duration", "100", "--only", "1") == 0
+    assert "bits identical" in capsys.readouterr().out
+    assert cli("--duration", "30") == 2  # onsets after the end: named as --duration
+    assert "faults.onset: every onset must be in [0, 30) s (--duration)" in capsys.readouterr().err
+    assert cli("--workers", "-1") == 2

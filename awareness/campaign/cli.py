@@ -5,8 +5,8 @@ write its report.
 does both (``python -m awareness.campaign``).
 
 Exit codes: 0 done (every run recorded; with ``--only``, the run's bits equal the manifest's
-or it was new); 1 some runs failed (each is recorded with its traceback), or ``--only`` gave
-different bits; 2 bad input (the spec, a changed spec, scenario or code without ``--force``,
+or it was new); 1 some runs failed (each is recorded with its traceback), ``--only`` gave
+different bits, or a worker process died (the same command resumes); 2 bad input (the spec, a changed spec, scenario or code without ``--force``,
 a directory another campaign holds): nothing is simulated; 130 Ctrl-C (the manifest holds
 every finished run: the same command resumes).
 """
@@ -131,6 +131,9 @@ def main(args: argparse.Namespace) -> int:
     except CampaignInterrupted as stop:
         print(stop.message, file=sys.stderr)
         return 130
+    except RuntimeError as exc:  # the local pool broke (a worker killed): resumable
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     if result.changed:
         print(
             f"warning: resumed with --force although the {', '.join(result.changed)} changed",

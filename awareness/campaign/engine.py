@@ -59,7 +59,7 @@ from awareness.campaign.spec import CampaignSpec, load_campaign, resolve_scenari
 from awareness.campaign.store import CampaignStore, make_header
 from awareness.harness.record import RunRecord
 from awareness.harness.runner import RunStopped, build, simulate
-from faults.spec import FaultSpec
+from faults.spec import FaultSpec, FaultSpecError
 from sim.scenario import Scenario
 
 
@@ -207,6 +207,12 @@ def simulate_forked(
         raise ValueError(
             "simulate_forked: runs with the awareness cannot be forked (its gtsam smoother "
             "cannot be copied); set [awareness] enabled = false or knowledge = 'perfect'"
+        )
+    late = [f for v in variants for f in v if f.onset_s >= duration_s]
+    if late:
+        raise FaultSpecError(
+            f"fault {late[0].fault_id!r}: onset {late[0].onset_s:g} s is not before the end of "
+            f"the run ({duration_s:g} s); it would never act"
         )
     run = build(scenario, (), seed=seed, knowledge=knowledge, duration_s=duration_s)
     end = round(duration_s / scenario.steps.attitude_s)
@@ -496,7 +502,7 @@ def _run_all(spec, base, store, done, workers, scheduler, progress, fork, result
     bar = _bar(spec, len(rows), progress)
     _postfix(bar, rows)
     backend = _backend(workers, scheduler)
-    pending: set = set()
+    pending: dict = {}  # future -> its group of tasks
     try:
         with store.appender() as append:
             while True:
@@ -504,12 +510,11 @@ def _run_all(spec, base, store, done, workers, scheduler, progress, fork, result
                     group = next(tasks, None)
                     if group is None:
                         break
-                    pending.add(backend.submit(group, fork))
+                    pending[backend.submit(group, fork)] = group
                 if not pending:
                     break
                 for f in backend.wait_any(pending):
-                    pending.discard(f)
-                    for entry, stats in f.result():
+                    for entry, stats in _outcomes(f, pending.pop(f)):
                         _record(store, append, entry, stats)
                         rows.append(entry)
                         result.ran += 1
@@ -531,6 +536,23 @@ def _run_all(spec, base, store, done, workers, scheduler, progress, fork, result
     backend.close()
     if bar is not None:
         bar.close()
+
+
+def _outcomes(future, group: list[RunTask]) -> list[tuple[dict, dict | None]]:
+    """A task's results; a task that could not finish at all (Dask gave up on it after it
+    killed its workers) is a failed entry per run with the error. A broken local pool (a
+    worker killed) stops the campaign: which run did it is unknown, so none is recorded."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:
+        return future.result()
+    except BrokenProcessPool as exc:
+        raise RuntimeError(
+            f"a worker process died ({exc}); the manifest holds every finished run and the same "
+            "command resumes the campaign (run --workers 0 to see a crash in this process)"
+        ) from exc
+    except Exception as exc:
+        return [_failed(t.plan, exc, 0.0) for t in group]
 
 
 def _resume_message(store: CampaignStore, result: CampaignResult, in_flight: int) -> str:
