@@ -274,6 +274,10 @@ def test_a_changed_spec_or_code_is_refused_unless_forced(tmp_path, monkeypatch):
     monkeypatch.setattr(store_mod, "code_hash", lambda: "other code")
     with pytest.raises(CampaignStoreError, match="the code changed"):
         run_campaign(_spec(runs=1, duration=120), tmp_path, workers=0, progress=False)
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "notes.txt").write_text("mine")
+    with pytest.raises(CampaignStoreError, match="is not empty .notes.txt. and is not a campaign"):
+        run_campaign(_spec(runs=1), tmp_path / "elsewhere", workers=0, progress=False)
     with pytest.raises(CampaignStoreError, match="another campaign process"):
         with CampaignStore(tmp_path).lock():
             run_campaign(

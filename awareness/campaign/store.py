@@ -138,6 +138,14 @@ class CampaignStore:
         """Hold the directory for this process (CampaignStoreError if another holds it)."""
         if self.dir.exists() and not self.dir.is_dir():
             raise CampaignStoreError(f"{self.dir}: exists and is not a directory")
+        if self.dir.is_dir():
+            entries = sorted(p.name for p in self.dir.iterdir())
+            if entries and not {"campaign.json", "manifest.jsonl", ".lock"} & set(entries):
+                shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
+                raise CampaignStoreError(
+                    f"{self.dir}: is not empty ({shown}) and is not a campaign directory; "
+                    "choose another --out"
+                )
         self.stats_dir.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.dir / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
         try:
