@@ -1,5 +1,6 @@
 """Command-line interface: ``awareness run``, ``awareness plot``, ``awareness faults``,
-``awareness schema``, ``awareness warmup``.
+``awareness schema``, ``awareness warmup``, and the workflows each in its own package
+(:data:`WORKFLOWS`): ``awareness propagate``.
 
 Exit codes: 0 done; 2 bad input (scenario, faults, --out, --duration, --jobs), nothing simulated
 and nothing written; 1 the run stopped on an error (what was computed is written, with
@@ -45,6 +46,26 @@ a fault file holds [[fault]] tables:
   duration = "30min"          # or leave out (permanent)
   magnitude = 1e-4
 """
+
+
+#: Commands whose module provides ``add_arguments(parser)`` and ``main(args) -> exit code``:
+#: name -> (module, help, description).
+WORKFLOWS = {
+    "propagate": (
+        "awareness.uncertainty.cli",
+        "push attitude, orbit or power uncertainty through the paper's chains "
+        "(linearised, unscented, Monte Carlo side by side)",
+        "Propagate the spacecraft's knowledge uncertainty through one of the paper's chains "
+        "by linearisation, the unscented transform and Monte Carlo; print each stage by each "
+        "method and draw the output's distribution.",
+    ),
+}
+
+
+def _workflow(name: str):
+    import importlib
+
+    return importlib.import_module(WORKFLOWS[name][0])
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -127,6 +148,8 @@ def _parser() -> argparse.ArgumentParser:
     warm.add_argument(
         "--force", action="store_true", help="compile again even what the cache already holds"
     )
+    for name, (_, help_, description) in WORKFLOWS.items():
+        _workflow(name).add_arguments(sub.add_parser(name, help=help_, description=description))
     return p
 
 
@@ -164,6 +187,8 @@ def _main(args) -> int:
         return 0
     if args.command == "warmup":
         return _warmup(args)
+    if args.command in WORKFLOWS:
+        return _workflow(args.command).main(args)
     return 2
 
 
