@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from array import array
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,10 +156,16 @@ class Monitor:
         self.residual(t_s, stream, w, blank)
 
     def residual(
-        self, t_s: float, stream: str, w: list[float], blank: bool, detail: str = ""
+        self,
+        t_s: float,
+        stream: str,
+        w: list[float],
+        blank: bool,
+        detail: str | Callable[[], str] = "",
     ) -> None:
         """Whitened components ``w`` (nominally N(0, 1) each) on ``stream``; ``detail`` for
-        an alarm (what the caller knows of the cause), else the direction or "chi2"."""
+        an alarm (what the caller knows of the cause, or a function that says it, called only
+        when an alarm is raised), else the direction or "chi2"."""
         plan = self._plans.get(stream)
         if plan is None:
             return
@@ -177,6 +183,7 @@ class Monitor:
             if v > smax[code] or not seen[code]:
                 smax[code], seen[code] = v, True
             if c.alarm:
+                detail = detail() if callable(detail) else detail
                 d = detail or ("up" if c.direction > 0 else "down")
                 self._alarm(t_s, self._test_names[code], s, "cusum", v, c.h, d)
                 c.reset()
@@ -184,6 +191,7 @@ class Monitor:
         if v > smax[chi_code] or not seen[chi_code]:
             smax[chi_code], seen[chi_code] = v, True
         if chi.alarm:
+            detail = detail() if callable(detail) else detail
             thr = chi.threshold_for(chi.dof_total)
             self._alarm(t_s, self._test_names[chi_code], s, "window_chi2", v, thr, detail or "chi2")
             chi.reset()

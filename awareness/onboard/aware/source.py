@@ -552,9 +552,9 @@ class AwareKnowledge:
             v = float(value[0])
             j = int(sid[11:]) - 1
             w = self.wheels[j].sample(t, v)
-            if w is not None:
+            if w is not None:  # which fault the wheel's fit says: asked only at an alarm
                 self.monitor.residual(t, f"wheel:{self._wheel_names[j]}", [w], False,
-                                      "failure" if self.wheels[j].failed else "friction")  # fmt: skip
+                                      self.wheels[j].fault_class)  # fmt: skip
             return
         if t < self._next_use.get(sid, -math.inf) or sid in self.estimated.excluded:
             return

@@ -148,6 +148,11 @@ class WheelCheck:
         a, _, sa, _ = self._fit()
         return a > 0.3 and sa < 0.15
 
+    def fault_class(self) -> str:
+        """What the fit says the wheel has now: ``"failure"`` (:attr:`failed`) or
+        ``"friction"`` (an alarm's detail)."""
+        return "failure" if self.failed else "friction"
+
     @property
     def friction(self) -> tuple[float, float]:
         """The extra viscous friction's least-squares estimate and 1-sigma [N m s/rad]
