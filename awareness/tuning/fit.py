@@ -360,12 +360,16 @@ def tune(
     names: Sequence[str] | None = None,
     mis_set: float = 10.0,
     *,
+    mis_set_names: Sequence[str] | None = None,
     decades: float = 2.0,
     nees_every_s: float = 30.0,
     skip_s: float = 300.0,
+    probability: float = 0.95,
 ) -> Tuning:
-    """Start the fitted figures ``names`` at ``mis_set`` times their nominal values, fit them
-    (:func:`fit`) and measure the consistency before and after (:func:`consistency`)."""
+    """Start the fitted figures ``names`` (default :data:`DEFAULT_PARAMETERS`) at ``mis_set``
+    times their nominal values (only those of ``mis_set_names``, when given; the others at
+    theirs), fit them (:func:`fit`) and measure the consistency before and after
+    (:func:`consistency`, bands at ``probability``)."""
     _check_runs(runs)
     try:
         factor = float(mis_set)
@@ -377,9 +381,13 @@ def tune(
     nominal = nominal_parameters(run.design, run.estimation, filter)
     names = tuple(DEFAULT_PARAMETERS[filter] if names is None else names)
     _check_names(names, nominal, filter)
-    start = {n: nominal[n] * factor for n in names}
+    wrong = names if mis_set_names is None else tuple(mis_set_names)
+    for n in wrong:
+        if n not in names:
+            raise ValueError(f"mis_set_names: {n!r} is not one of the fitted {list(names)}")
+    start = {n: nominal[n] * (factor if n in wrong else 1.0) for n in names}
     result = fit(runs, filter, names, start, decades=decades)
-    kw = {"nees_every_s": nees_every_s, "skip_s": skip_s}
+    kw = {"nees_every_s": nees_every_s, "skip_s": skip_s, "probability": probability}
     return Tuning(
         filter=filter,
         truth=truth_parameters(run.design, run.estimation, filter),
@@ -433,12 +441,14 @@ def format_tuning(t: Tuning) -> str:
             conf += " (at its bound)"
         shown = f"{truth:10.4g}" if math.isfinite(truth) else f"{'-':>10}"
         lines.append(f"{n:<22} {shown} {f.start[n]:10.4g} {v:10.4g} {ratio}  {conf}")
+    rows = list(_consistency_rows(t.before, t.after))
+    pct = f"{100.0 * rows[0][2][1].probability:g} %" if rows else ""
     lines += [
         "",
-        f"{'consistency (mean)':<26} {'before':>14} {'after':>14}  95 % band after (count; "
+        f"{'consistency (mean)':<26} {'before':>14} {'after':>14}  {pct} band after (count; "
         "NEES: effective)",
     ]
-    for label, (mb, bb), (ma, ba) in _consistency_rows(t.before, t.after):
+    for label, (mb, bb), (ma, ba) in rows:
         lines.append(
             f"{label:<26} {mb:9.4g} {_side(mb, bb):>4} {ma:9.4g} {_side(ma, ba):>4}  "
             f"[{ba.lo:.4g}, {ba.hi:.4g}] ({ba.count})"
