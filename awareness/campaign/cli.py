@@ -25,7 +25,7 @@ examples:
   awareness campaign held_in.toml --out runs/held --workers 2 --runs 200
   awareness campaign held_in.toml --out runs/held            the same again: resumes
   awareness campaign held_in.toml --out runs/held --only 137 run 137 alone: same bits?
-  awareness campaign held_in.toml --out runs/held --scheduler tcp://10.0.0.5:8786
+  awareness campaign held_in.toml --out runs/held --scheduler tcp://scheduler-host:8786
   awareness campaign held_in.toml --out runs/held --scheduler local --workers 2
   awareness campaign held_in.toml --out runs/held --report-only
 
