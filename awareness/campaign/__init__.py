@@ -14,16 +14,28 @@ with confidence intervals.
 * :mod:`~awareness.campaign.cli`: ``awareness campaign SPEC.toml --out DIR``.
 """
 
-from awareness.campaign.engine import CampaignInterrupted, CampaignResult, run_campaign
-from awareness.campaign.spec import CampaignSpec, CampaignSpecError, load_campaign
-from awareness.campaign.store import CampaignStoreError
+from __future__ import annotations
 
-__all__ = [
-    "CampaignInterrupted",
-    "CampaignResult",
-    "CampaignSpec",
-    "CampaignSpecError",
-    "CampaignStoreError",
-    "load_campaign",
-    "run_campaign",
-]
+import importlib
+from typing import Any
+
+#: Public names -> their module, imported on first use: the command line builds its parser
+#: from awareness.campaign.cli without the engine's imports (scipy, the flight software).
+_LAZY = {
+    "CampaignInterrupted": "awareness.campaign.engine",
+    "CampaignResult": "awareness.campaign.engine",
+    "run_campaign": "awareness.campaign.engine",
+    "CampaignSpec": "awareness.campaign.spec",
+    "CampaignSpecError": "awareness.campaign.spec",
+    "load_campaign": "awareness.campaign.spec",
+    "CampaignStoreError": "awareness.campaign.store",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'awareness.campaign' has no attribute {name!r}")
+    return getattr(importlib.import_module(_LAZY[name]), name)
+
+
+__all__ = sorted(_LAZY)
