@@ -604,13 +604,7 @@ def _postfix(bar, rows: list[dict]) -> None:
 def warm_up_kernels() -> None:
     """The numba cache filled before the workers start (in parallel, on a machine's first
     campaign), so that they load the kernels instead of each compiling them."""
-    try:
-        from awareness.harness.warmup import warm_up
-    except ImportError:
-        try:
-            from awareness.warmup import warm_up  # type: ignore[no-redef]
-        except ImportError:
-            return
+    from awareness.harness.warmup import warm_up
 
     def announce(plan: dict) -> None:
         print(
