@@ -1,6 +1,6 @@
 """Command-line interface: ``awareness run``, ``awareness plot``, ``awareness faults``,
 ``awareness schema``, ``awareness warmup``, and the workflows each in its own package
-(:data:`WORKFLOWS`): ``awareness propagate``.
+(:data:`WORKFLOWS`): ``awareness campaign``, ``awareness report``, ``awareness propagate``.
 
 Exit codes: 0 done; 2 bad input (scenario, faults, --out, --duration, --jobs), nothing simulated
 and nothing written; 1 the run stopped on an error (what was computed is written, with
@@ -51,6 +51,20 @@ a fault file holds [[fault]] tables:
 #: Commands whose module provides ``add_arguments(parser)`` and ``main(args) -> exit code``:
 #: name -> (module, help, description).
 WORKFLOWS = {
+    "campaign": (
+        "awareness.campaign.cli",
+        "run, resume or re-run part of a fault-injection campaign (a TOML spec)",
+        "Run a fault-injection campaign: sampled dispersions and faults, many seeded runs on a "
+        "local pool of worker processes or Dask, a directory that loses nothing (resumable, each "
+        "run reproducible alone), scored with confidence intervals.",
+    ),
+    "report": (
+        "awareness.campaign.report_cli",
+        "write a campaign directory's report (figures, report.html) from its stored results",
+        "Write a campaign's report from its directory: Pd and false alarms per hour with "
+        "confidence intervals, latency, the isolation confusion matrix, ROC by re-thresholding "
+        "the recorded statistics, NIS; figures as PNG and one self-contained HTML page.",
+    ),
     "propagate": (
         "awareness.uncertainty.cli",
         "push attitude, orbit or power uncertainty through the paper's chains "
