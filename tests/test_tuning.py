@@ -85,12 +85,12 @@ def test_star_tracker_noise_mis_set_10x_is_fitted_back(runs):
     assert t.fit.identified("sigma_cross_rad")
     assert _ratio(t.fit.values["sigma_cross_rad"], truth) < 1.1
     assert t.fit.factor("sigma_cross_rad") < 1.1
-    # Before: the tracker trusted 100x too little (NIS ~1 of 3); after: inside. (The NEES
-    # says less: a filter that under-weights its tracker leans on the gyro and its covariance
-    # grows with its error, NEES ~2/3 of the consistent value; not asserted before.)
-    assert _side(t.before, "nis", "star_tracker") == "low"
-    assert _side(t.after, "nis", "star_tracker") == "in"
-    assert _side(t.after, "nees", "attitude") == "in"
+    # Before: the tracker trusted 100x too little across its boresight: NIS about 1 of 3, and
+    # NEES about 2 of 3 (steady state of the scalar filter per cross axis, gain K ~ sqrt(Q/R'):
+    # its P ~ sqrt(Q R') against an error variance ~ (Q + K^2 R) / 2K, half of it); after: in
+    for kind, key in (("nis", "star_tracker"), ("nees", "attitude")):
+        assert _side(t.before, kind, key) == "low", (kind, key)
+        assert _side(t.after, kind, key) == "in", (kind, key)
 
 
 def test_gyro_arw_mis_set_a_tenth_is_fitted_back(runs):
@@ -129,26 +129,33 @@ def test_soc_current_noise_mis_set_10x_is_fitted_back(runs):
     t = tune(runs, "soc", [name], 10.0, probability=0.99)
     truth = truth_parameters(runs[0].design, runs[0].estimation, "soc")[name]
     assert t.fit.identified(name)
-    # 1.5x: the 95 % factor is about 1.2, and the fit leans low (0.85x on seeds 11-12): it
-    # trades the current's share of the voltage noise against the resistance allowance
+    # 1.5x: the 95 % factor is about 1.2, and the fit leans low (0.82-0.85x on seeds 11-12 and
+    # 20-21): it trades the current's share of the voltage noise against the allowance
     assert _ratio(t.fit.values[name], truth) < 1.5
-    assert _side(t.before, "nis", "battery_voltage") == "low"
-    assert _side(t.before, "nees", "soc") == "low"
-    assert _side(t.after, "nees", "soc") == "in"
-    # With the [estimation] resistance allowance at its 0.03 the voltage NIS stays
-    # conservative (README, "Consistency"); fitting the allowance too mends it
-    # (test_soc_tuned_jointly_is_consistent, slow).
+    for kind, key in (("nis", "battery_voltage"), ("nees", "soc")):
+        assert _side(t.before, kind, key) == "low"
+        assert getattr(t.after, kind)[key][0] > 10.0 * getattr(t.before, kind)[key][0]
+    # What the current noise cannot mend, both still conservative, each asserted so that
+    # mending it fails here: the voltage NIS with the [estimation] resistance allowance at its
+    # 0.03 (README, "Consistency"; fitting the allowance too mends it:
+    # test_soc_tuned_jointly, slow), and the SoC NEES of a short run, which the filter's
+    # current-bias prior (CoulombCountingSoC sigma_bias0_a, 0.05 A, not a noise figure) holds
+    # high while the truth's sensor has no bias (8 runs of 30 min at the nominal figures:
+    # NEES 0.52, below its 99 % band [0.54, 1.63]; with the prior at 1e-4 A, 0.78, inside)
     assert _side(t.after, "nis", "battery_voltage") == "low"
+    assert _side(t.after, "nees", "soc") == "low"
 
 
 @pytest.mark.slow
-def test_soc_tuned_jointly_is_consistent(runs):
+def test_soc_tuned_jointly(runs):
     t = tune(runs, "soc", None, 10.0, probability=0.99)  # current noise and allowance, 10x
     truth = truth_parameters(runs[0].design, runs[0].estimation, "soc")["current_sigma_a"]
     assert _ratio(t.fit.values["current_sigma_a"], truth) < 1.3
-    for kind, key in (("nis", "battery_voltage"), ("nees", "soc")):
-        assert _side(t.before, kind, key) == "low"
-        assert _side(t.after, kind, key) == "in"
+    assert _side(t.before, "nis", "battery_voltage") == "low"
+    assert _side(t.after, "nis", "battery_voltage") == "in"
+    # the SoC NEES of a short run stays conservative (the bias prior: the test above)
+    assert _side(t.before, "nees", "soc") == "low"
+    assert _side(t.after, "nees", "soc") == "low"
 
 
 @pytest.mark.slow
@@ -187,7 +194,8 @@ def test_standard_errors_of_a_quadratic_are_its_inverse_hessian():
 
 def test_effective_count_of_an_ar1_sequence():
     # An AR(1) sequence of lag-one correlation rho holds n (1 - rho) / (1 + rho) independent
-    # values for its mean (Wilks 2011, eq. 5.12): 20000 at rho = 0.8 hold 2222.
+    # values for its mean (Wilks 2011, eq. 5.12; 1 + 2 sum rho^k of Geyer's sum): 20000 at
+    # rho = 0.8 hold 2222.
     rng = np.random.default_rng(3)
     x = np.empty(20000)
     x[0] = rng.standard_normal()

@@ -30,10 +30,13 @@ the runs, and the mean NEES of each state block over samples ``nees_every_s`` ap
 against the two-sided chi-square band of the mean (awareness.harness.consistency.anees_band).
 The NIS of a consistent filter is white, so its band takes every update. The NEES samples are
 correlated in time (the attitude error over tens of seconds, the gyro bias's and the SoC's
-over the run), so their band takes the effective number of independent samples of an AR(1)
-sequence, ``n (1 - rho) / (1 + rho)`` with ``rho`` the samples' lag-one autocorrelation within
-the runs (Wilks 2011, *Statistical Methods in the Atmospheric Sciences*, 3rd ed., eq. 5.12),
-at least one per run.
+over the run), so their band takes the effective number of independent samples,
+``n / (1 + 2 sum_k rho_k)`` with ``rho_k`` the samples' lag-k autocorrelation within the runs,
+summed while positive (the initial positive sequence of Geyer 1992, "Practical Markov chain
+Monte Carlo", Statistical Science 7(4); for an AR(1) sequence of lag-one correlation ``rho``
+it is ``n (1 - rho) / (1 + rho)``, Wilks 2011, *Statistical Methods in the Atmospheric
+Sciences*, 3rd ed., eq. 5.12), at least one per independent sequence (a run's attitude, a
+pack's SoC).
 """
 
 from __future__ import annotations
@@ -342,16 +345,23 @@ def _pooled(
 
 
 def effective_count(sequences: Sequence[np.ndarray]) -> int:
-    """The effective number of independent values in time-ordered ``sequences`` (one per run):
-    ``n (1 - rho) / (1 + rho)`` of an AR(1) sequence (module docstring), ``rho`` the lag-one
-    autocorrelation about the pooled mean within each sequence (clipped to [0, 0.99]), at
-    least one per sequence and at most ``n``."""
+    """The effective number of independent values for the mean of time-ordered ``sequences``
+    (one per independent error: a run's attitude, a pack's SoC): ``n / (1 + 2 sum_k rho_k)``,
+    ``rho_k`` the lag-k autocorrelation about the pooled mean within the sequences, summed
+    while positive (Geyer's initial positive sequence; module docstring); at least one per
+    sequence and at most ``n``."""
     v = np.concatenate(sequences)
     n, m = v.size, float(v.mean())
     var = float(np.sum((v - m) ** 2))
-    lag = sum(float(np.sum((s[1:] - m) * (s[:-1] - m))) for s in sequences)
-    rho = min(max(lag / var, 0.0), 0.99) if var > 0.0 else 0.0
-    return int(min(n, max(len(sequences), round(n * (1.0 - rho) / (1.0 + rho)))))
+    if not var > 0.0:
+        return n
+    tau = 1.0
+    for k in range(1, max(len(s) for s in sequences)):
+        rho = sum(float(np.sum((s[k:] - m) * (s[:-k] - m))) for s in sequences if s.size > k) / var
+        if rho <= 0.0:
+            break
+        tau += 2.0 * rho
+    return int(min(n, max(len(sequences), round(n / tau))))
 
 
 def tune(
