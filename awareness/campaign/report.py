@@ -80,8 +80,7 @@ def figure_detection(table: Sequence[Mapping], confidence: float) -> Figure:
     ax.set_yticks(y, labels, fontsize=8)
     ax.set_xlim(-0.02, 1.02)
     ax.set_xlabel("probability [-]")
-    ax.set_ylabel("fault kind, magnitude bin (kind units)")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title + "\n(magnitude bins in the kind's units)", fontsize=10)
     ax.grid(axis="x", alpha=0.3)
     ax.legend(loc="lower left", fontsize=8)
     return fig
