@@ -4,8 +4,8 @@ recorded truth, the NEES.
 
 Why a replay: a run is simulated once per seed (:func:`record_runs`, every sample kept); each
 candidate set of noise parameters then costs one pass of a filter over the recorded samples
-(about 0.2 s for 30 min of attitude data, 0.1 s of battery data), not a new simulation. The filters are the onboard
-ones (awareness.onboard.estimation), built as
+(about 0.2 s for 30 min of attitude data, 0.1 s of battery data), not a new simulation. The
+filters are the onboard ones (awareness.onboard.estimation), built as
 :func:`awareness.onboard.estimation.knowledge.estimated_knowledge` builds them, from the
 design record with the assumed figures replaced in a copy of the sensors' specification
 (``dataclasses.replace``): the filters themselves are not touched.
