@@ -1,13 +1,9 @@
 """``awareness tune FILTER``: fit a filter's noise figures by the innovations' likelihood over
 seeded runs and print them with their confidence and the NIS and NEES before and after.
 
-Wiring (awareness/cli.py)::
-
-    tune = sub.add_parser("tune", help=..., description=..., epilog=tuning_cli.EXAMPLES, ...)
-    tuning_cli.add_arguments(tune)
-    ...
-    if args.command == "tune":
-        return tuning_cli.main(args)
+Wiring: one entry of ``WORKFLOWS`` in awareness/cli.py (``"tune": ("awareness.tuning.cli",
+help, description)``); :func:`add_arguments` adds the examples and the parameters' list as the
+sub-command's epilog. Until then: ``python -m awareness.tuning.cli FILTER ...``.
 
 Exit codes: 0 done; 2 bad input (nothing simulated).
 """
@@ -40,7 +36,10 @@ parameters (--params, comma-separated; defaults marked *):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``awareness tune`` on ``parser`` (a sub-command's parser)."""
+    """The arguments of ``awareness tune`` on ``parser`` (a sub-command's parser), and its
+    epilog: the examples and the parameters."""
+    parser.epilog = EXAMPLES
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("filter", choices=FILTERS, help="the filter to tune")
     parser.add_argument("--scenario", default=None, help="scenario TOML (default: Bennu approach)")
     parser.add_argument("--runs", type=int, default=2, help="seeded runs (default 2)")
@@ -152,8 +151,6 @@ def _standalone(argv: list[str] | None = None) -> int:
         description="Fit a filter's noise figures by the innovations' likelihood over seeded "
         "runs (simulated once, replayed per candidate); print them with their 95 % factor and "
         "the NIS and NEES before and after against their chi-square bands.",
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_arguments(parser)
     return main(parser.parse_args(argv))
