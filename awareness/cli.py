@@ -1,6 +1,7 @@
 """Command-line interface: ``awareness run``, ``awareness plot``, ``awareness faults``,
 ``awareness schema``, ``awareness warmup``, and the workflows each in its own package
-(:data:`WORKFLOWS`): ``awareness campaign``, ``awareness report``, ``awareness propagate``.
+(:data:`WORKFLOWS`): ``awareness campaign``, ``awareness report``, ``awareness tune``,
+``awareness propagate``.
 
 Exit codes: 0 done; 2 bad input (scenario, faults, --out, --duration, --jobs), nothing simulated
 and nothing written; 1 the run stopped on an error (what was computed is written, with
@@ -64,6 +65,14 @@ WORKFLOWS = {
         "Write a campaign's report from its directory: Pd and false alarms per hour with "
         "confidence intervals, latency, the isolation confusion matrix, ROC by re-thresholding "
         "the recorded statistics, NIS; figures as PNG and one self-contained HTML page.",
+    ),
+    "tune": (
+        "awareness.tuning.cli",
+        "fit a filter's noise figures by the innovations' likelihood over seeded runs",
+        "Fit the attitude or SoC filter's noise figures (gyro ARW and RRW, star-tracker noise, "
+        "battery current noise, IR allowance) by maximising the innovations' likelihood over "
+        "seeded runs simulated once and replayed per candidate; print them with their 95 % "
+        "factor and the NIS and NEES before and after against their chi-square bands.",
     ),
     "propagate": (
         "awareness.uncertainty.cli",

@@ -15,8 +15,7 @@ import math
 import sys
 import time
 
-from awareness.tuning.fit import DEFAULT_PARAMETERS, format_tuning, tune
-from awareness.tuning.replay import FILTERS, PARAMETERS, record_runs
+from awareness.tuning.catalog import DEFAULT_PARAMETERS, FILTERS, PARAMETERS
 from sim.errors import InputError
 from sim.scenario import default_scenario, load_scenario, parse_duration_s
 
@@ -85,6 +84,9 @@ def main(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
+    from awareness.tuning.fit import format_tuning, tune
+    from awareness.tuning.replay import record_runs
+
     runs = record_runs(scenario, seeds, duration_s)
     print(f"fitting {', '.join(names)} ...", file=sys.stderr, flush=True)
     try:

@@ -49,6 +49,7 @@ import numpy as np
 from scipy import optimize, stats
 
 from awareness.harness.consistency import Band, anees_band
+from awareness.tuning.catalog import DEFAULT_PARAMETERS
 from awareness.tuning.replay import (
     PARAMETERS,
     RunData,
@@ -71,16 +72,6 @@ __all__ = [
     "tune",
 ]
 
-#: What :func:`tune` fits when not told: every noise figure of the filter that the data can
-#: hold. The attitude filter's all four (the rate random walk reported not identified in a
-#: short run). The SoC filter's current noise and its voltage model's resistance allowance:
-#: with the allowance left at its ``[estimation]`` 0.03 the voltage NIS stays conservative
-#: (0.85 over 2 x 30 min, README "Consistency"), whatever the current noise; the bias walk
-#: (the truth's current sensor has no bias) is not identified, and left out.
-DEFAULT_PARAMETERS: dict[str, tuple[str, ...]] = {
-    "attitude": ("sigma_v_rad_sqrt_s", "sigma_u_rad_s1p5", "sigma_cross_rad", "sigma_about_rad"),
-    "soc": ("current_sigma_a", "resistance_rel_sigma"),
-}
 
 #: Step [ln] of the central differences of the Hessian (5 %: well above the objective's
 #: rounding, 1e-9 of some 1e4, and well inside its curvature's scale).

@@ -60,6 +60,7 @@ from awareness.onboard.estimation.attitude import (
 )
 from awareness.onboard.estimation.battery import CoulombCountingSoC
 from awareness.onboard.knowledge import InitialKnowledge
+from awareness.tuning.catalog import FILTERS, PARAMETERS, Parameter
 from sim.models.interfaces import Measurement
 from sim.scenario import Scenario, design_of, with_overrides
 
@@ -78,49 +79,11 @@ __all__ = [
     "tuning_scenario",
 ]
 
-#: The filters the replay builds.
-FILTERS: tuple[str, ...] = ("attitude", "soc")
-
 #: The key the replay's own generator adds to the run's seed (for the uplinked initial error).
 _GROUND_KEY = 0x54554E45  # "TUNE"
 
 #: Stream kinds of the innovations (the NIS pools).
 STAR, SUN, VOLTAGE = "star_tracker", "sun_sensor", "battery_voltage"
-
-
-@dataclasses.dataclass(frozen=True)
-class Parameter:
-    """A noise figure a filter assumes: ``name`` (the field it replaces, unit in the name),
-    ``filter`` (one of :data:`FILTERS`), ``doc``, and ``truth_is_nominal``: whether the truth
-    draws its noise from the design's figure (a sensor's noise), or is a model allowance with
-    no one figure in the truth (the truth's current sensor has no bias; the voltage model's
-    error is whatever the onboard model leaves out), its truth then NaN."""
-
-    name: str
-    filter: str
-    doc: str
-    truth_is_nominal: bool = True
-
-
-PARAMETERS: dict[str, Parameter] = {
-    p.name: p
-    for p in (
-        Parameter("sigma_v_rad_sqrt_s", "attitude", "gyro angle random walk (ARW)"),
-        Parameter("sigma_u_rad_s1p5", "attitude", "gyro rate random walk of the bias (RRW)"),
-        Parameter("sigma_cross_rad", "attitude", "star tracker noise across the boresight"),
-        Parameter("sigma_about_rad", "attitude", "star tracker noise about the boresight"),
-        Parameter("current_sigma_a", "soc", "battery current noise (the SoC process noise)"),
-        Parameter(
-            "bias_walk_a_sqrt_s", "soc", "current-sensor bias random walk", truth_is_nominal=False
-        ),
-        Parameter(
-            "resistance_rel_sigma",
-            "soc",
-            "voltage model's IR-drop allowance (fraction)",
-            truth_is_nominal=False,
-        ),
-    )
-}
 
 
 class AttitudeUpdate(NamedTuple):
