@@ -17,7 +17,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "examples" / "notebook
 
 
 def test_there_are_notebooks():
-    assert {p.stem for p in NOTEBOOKS} >= {"first_run", "uncertainty", "campaign"}
+    assert {p.stem for p in NOTEBOOKS} == {"first_run", "tuning", "campaign", "uncertainty"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
