@@ -199,6 +199,44 @@ def test_a_campaign_killed_with_sigkill_resumes_without_loss_or_repeat(reference
     _same_tables(_table(out), _table(reference))
 
 
+def test_a_campaign_whose_worker_is_killed_resumes_without_loss_or_repeat(reference, tmp_path):
+    """One of the pool's worker processes killed with SIGKILL mid-campaign: the campaign stops
+    (exit 1, saying how to resume) with what finished recorded; the same command resumes and
+    the final table equals the uninterrupted one, no run lost or repeated."""
+    import psutil
+
+    spec_path = tmp_path / "c.toml"
+    spec_path.write_text(SPEC_TOML)
+    out = tmp_path / "worker-killed"
+    cmd = [sys.executable, "-m", "awareness.campaign", str(spec_path), "--out", str(out),
+           "--workers", "2", "--no-progress", "--no-report"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    manifest = out / "manifest.jsonl"
+    deadline = time.monotonic() + 120.0
+    while _lines(manifest) < 1:
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline, "no run finished in 2 min"
+        time.sleep(0.01)
+    workers = [c for c in psutil.Process(proc.pid).children(recursive=True) if c.is_running()]
+    assert workers, "no worker process to kill"
+    os.kill(workers[-1].pid, signal.SIGKILL)
+    try:
+        code = proc.wait(120)
+    finally:
+        err = proc.stderr.read().decode()
+        proc.stderr.close()
+    k = _lines(manifest)
+    if code == 0:  # the worker had nothing left to do: nothing lost either
+        assert k == 6, err
+    else:
+        assert code == 1 and "resume" in err, err
+    result = run_campaign(spec_path, out, workers=0, progress=False, force=True)
+    assert result.skipped == k and result.ran == 6 - k
+    indices = [e["index"] for e in CampaignStore(out).entries()]
+    assert sorted(indices) == list(range(6)), indices  # none lost, none twice
+    _same_tables(_table(out), _table(reference))
+
+
 def test_a_cut_manifest_line_is_dropped_and_overwritten(tmp_path):
     store = CampaignStore(tmp_path)
     store.stats_dir.mkdir(parents=True)
