@@ -308,17 +308,29 @@ class EstimationSection:
     initial_position_sigma_m: float = _f(1e3, lo=0.0, lo_open=True, doc="ground OD at approach")
     initial_velocity_sigma_m_s: float = _f(1e-2, lo=0.0, lo_open=True)
     initial_soc_sigma: float = _f(0.02, lo=0.0, lo_open=True, hi=0.5)
-    # Process noise of the orbit filter.
+    # The orbit filter's SRP and thrust errors. SRP: the Cr = 1 cannonball in the mean model and
+    # its departure as a first-order Gauss-Markov state (a fraction of the cannonball's).
     srp_correlation_s: float = _f(
-        1800.0,
+        14400.0,
         lo=0.0,
         lo_open=True,
-        doc="unmodelled SRP as white acceleration of PSD (cannonball a)^2 times this",
+        doc="correlation time of the SRP's departure from the cannonball (Gauss-Markov)",
+    )
+    srp_sigma_fraction: float = _f(
+        0.3, lo=0.0, hi=10.0, doc="1-sigma of that departure along the Sun line (of cannonball)"
     )
     srp_cross_fraction: float = _f(
-        0.25, lo=0.0, hi=1.0, doc="the SRP noise across the Sun line, a fraction of along it"
+        0.02, lo=0.0, hi=1.0, doc="its variance across the Sun line, a fraction of along it"
     )
-    thrust_error_fraction: float = _f(0.02, lo=0.0, hi=1.0, doc="1-sigma of the SEP thrust")
+    thrust_error_fraction: float = _f(
+        0.02, lo=0.0, hi=1.0, doc="1-sigma of the SEP thrust per axis, constant over a burn"
+    )
+    thrust_limited_fraction: float = _f(
+        0.3,
+        lo=0.0,
+        hi=1.0,
+        doc="1-sigma along the thrust while the bus cannot power the SEP (a pack at its limit)",
+    )
     # The state-of-charge estimator's voltage model: the IR drops known to this fraction
     # (1-sigma; a resistance that changes with temperature and age).
     battery_resistance_rel_sigma: float = _f(0.03, lo=0.0, hi=1.0)

@@ -23,7 +23,14 @@ from awareness.onboard.estimation import orbit as O
 from awareness.onboard.estimation.core import EstimatorInputError
 from sim.models import measurements as M
 from sim.models import quaternion as Q
-from sim.models.constants import C_M_S, DAY_S, GM_SUN_M3_S2, J2000_JD, SOLAR_IRRADIANCE_1AU_W_M2
+from sim.models.constants import (
+    AU_M,
+    C_M_S,
+    DAY_S,
+    GM_SUN_M3_S2,
+    J2000_JD,
+    SOLAR_IRRADIANCE_1AU_W_M2,
+)
 from sim.models.environment import EARTH_J2000, Ephemeris, KeplerElements
 from sim.models.gravity import point_mass_acceleration
 from sim.models.interfaces import Measurement
@@ -214,21 +221,105 @@ def test_stm_against_differences():
     assert np.abs(num[3:6, 0:3]).max() > 1e-9  # the gravity gradient over 30 min: 100 floors
 
 
+def test_error_states_jacobians_against_differences():
+    """With the error states (thrust e_T, SRP e_S) and thrust and cannonball SRP on: the
+    dynamics' A, the transition matrix over 10 min and the radiometric H (whose e_T partial is
+    the light time's |acc| tau) against central differences of the kernel and of h."""
+    m = model()
+    acc = np.array([1.5e-4, -1e-4, 8e-5])
+    srp_gm = 1.6e15
+    x = np.r_[truth(3600.0)(T0 + 500.0), 0.05, -0.02, 0.01, 0.2, -0.1, 0.05]
+    steps = np.r_[np.full(3, 100.0), np.full(3, 1e-3), np.full(3, 100.0), np.full(3, 1e-3)]
+    steps = np.r_[steps, np.full(6, 1e-3)]
+    D = np.diag(steps)
+    num = np.column_stack(
+        [
+            (m.derivative(x + d, acc, srp_gm) - m.derivative(x - d, acc, srp_gm)) / (2 * s)
+            for d, s in zip(D, steps, strict=True)
+        ]
+    )
+    np.testing.assert_allclose(num, m.jacobian(x, acc, srp_gm), rtol=1e-5, atol=1e-19)
+    _, Phi = m.propagate_with_stm(x, 600.0, acc, srp_gm)
+    out = m.propagate(np.vstack([x + D, x - D]), 600.0, acc, srp_gm)
+    numP = (out[:18] - out[18:]).T / 2
+    floor = np.r_[np.full(3, 1e-4), np.full(3, 1e-10), np.full(3, 1e-4), np.full(3, 1e-10)]
+    floor = np.r_[floor, np.full(6, 1e-12)]
+    assert np.all(np.abs(numP - Phi @ D) <= 1e-6 * np.abs(Phi @ D) + floor[:, None])
+    t = T0 + 600.0
+    mm = m.radiometric(x, t, acc, np.zeros(2), np.eye(2), srp_gm)
+    H = mm.jacobian(x)
+    # steps that move the range (1e11 m, rounding 1.5e-5 m) by metres: 1 m, 1 cm/s, 1 (e)
+    steps = np.r_[np.full(3, 1.0), np.full(3, 1e-2), np.full(3, 1.0), np.full(3, 1e-2)]
+    steps = np.r_[steps, np.full(6, 1.0)]
+    D = np.diag(steps)
+    Z = mm.h_rows(np.vstack([x + D, x - D]))
+    numH = (Z[:18] - Z[18:]).T / (2 * steps)
+    np.testing.assert_allclose(numH, H, rtol=1e-5, atol=1e-6 * np.abs(H).max())
+    tau = -float(H[0, 3:6] @ H[0, 0:3])
+    a_t = float(np.linalg.norm(acc))
+    # range-rate's e_T partial: -tau |acc| along the line of sight (and a second-order part)
+    assert np.linalg.norm(H[1, O.THRUST_ERR]) == pytest.approx(tau * a_t, rel=0.02)
+    # and the light-time solution at a state with the error states set equals the full one
+    xe = x + 0.3 * np.eye(18)[12]
+    full = m.radiometric(xe, t, acc, np.zeros(2), np.eye(2), srp_gm).h_rows(xe[None, :])[0]
+    lin = mm.h_rows(xe[None, :])[0]
+    assert abs(full[0] - lin[0]) < 1e-3 and abs(full[1] - lin[1]) < 1e-6  # noise: 1 m, 1e-4 m/s
+
+
+def _van_loan(F: np.ndarray, Qc: np.ndarray, T: float) -> np.ndarray:
+    """The discrete Q of x_dot = F x + w, E[w w^T] = Qc (Van Loan 1978, IEEE TAC 23(3))."""
+    n = F.shape[0]
+    vl = scipy.linalg.expm(np.block([[-F, Qc], [np.zeros((n, n)), F.T]]) * T)
+    return vl[n:, n:].T @ vl[:n, n:]
+
+
 def test_process_noise_reference_values():
-    """CWNA Q equals Van Loan's integral (Van Loan 1978, IEEE TAC 23(3), for x_dot = [v, w],
-    E[w w^T] = q I); DWNA Q equals var Gamma Gamma^T, Gamma = [T^2/2, T] (Bar-Shalom 6.3.2-4);
-    the default SRP figure is P(1 au) A / m = 1361 / c * 2.8 / 178 = 7.14e-8 m/s^2."""
-    psd, frac, T, acc = 3e-12, 0.05, 300.0, 2e-4
-    m = model(process_noise=O.OrbitProcessNoise(psd, frac, 0.0))
-    Qd = m.process_noise(T, acc)
+    """The white SRP's CWNA Q equals Van Loan's integral for x_dot = [v, w], E[w w^T] = q I; the
+    SRP error's block ([r, v, e_S] with v_dot = g e_S) equals Van Loan's integral of that chain
+    when its correlation time is long, and its own variance is the exact Gauss-Markov
+    sigma^2 (1 - exp(-2 T / tau)) at any tau; the thrust error has no noise (it is constant over
+    a burn) but while the bus cannot power the thruster, when its along-thrust walk enters with
+    the gain |acc|; the default SRP figure is P(1 au) A / m = 1361 / c * 2.8 / 178 = 7.14e-8
+    m/s^2."""
+    psd, frac, T, acc = 3e-12, 0.05, 300.0, np.array([2e-4, 0.0, 0.0])
+    r = np.array([1.0, 2.0, -0.5]) * AU_M / np.sqrt(5.25)
+    m = model(process_noise=O.OrbitProcessNoise(psd, frac, 0.0, srp_sigma_frac=0.0))
+    Qd = m.process_noise(T, acc, None)
     F = np.zeros((6, 6))
     F[0:3, 3:6] = np.eye(3)
     G = np.vstack([np.zeros((3, 3)), np.eye(3)])
-    vl = scipy.linalg.expm(np.block([[-F, G @ G.T * psd], [np.zeros((6, 6)), F.T]]) * T)
-    cwna = vl[6:, 6:].T @ vl[:6, 6:]
-    gamma = np.kron([[T**2 / 2], [T]], np.eye(3))
-    np.testing.assert_allclose(Qd[0:6, 0:6], cwna + (frac * acc) ** 2 * gamma @ gamma.T, rtol=1e-9)
-    assert not Qd[6:, :].any() and not Qd[:, 6:].any()
+    np.testing.assert_allclose(Qd[0:6, 0:6], _van_loan(F, G @ G.T * psd, T), rtol=1e-9)
+    assert not Qd[6:15, :].any() and not Qd[:, 6:15].any()  # small body, thrust error: none
+    # the SRP error: sigma 0.3 along the Sun line, 0.1 of its variance across
+    sig, cross, srp_gm = 0.3, 0.1, 1.6e15
+    g = srp_gm / float(r @ r)
+    for tau in (1e12, 3600.0):
+        nz = O.OrbitProcessNoise(0.0, frac, 0.0, cross, srp_sigma_frac=sig, srp_correlation_s=tau)
+        m = model(process_noise=nz)
+        Qd = m.process_noise(T, None, r, srp_gm)
+        S = m.srp_error_cov(r)
+        s = r / np.linalg.norm(r)
+        assert float(s @ S @ s) == pytest.approx(sig**2, rel=1e-12)
+        idx = np.r_[0:6, 15:18]
+        Qe = Qd[np.ix_(idx, idx)]
+        np.testing.assert_allclose(Qe[6:, 6:], S * -np.expm1(-2 * T / tau), rtol=1e-12)
+        if tau > 1e9:
+            F = np.zeros((9, 9))
+            F[0:3, 3:6] = np.eye(3)
+            F[3:6, 6:9] = g * np.eye(3)
+            Qc = np.zeros((9, 9))
+            Qc[6:, 6:] = 2.0 * S / tau
+            ref = _van_loan(F, Qc, T)
+            scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+            assert np.max(np.abs(Qe - ref) / scale) < 1e-9
+    # the thrust error's walk while the bus cannot power the thruster
+    m = model(process_noise=O.OrbitProcessNoise(0.0, frac, 0.0, sigma_thrust_limited_frac=0.3))
+    Ql = m.process_noise(T, acc, r, 0.0, limited=True)
+    q = 0.3**2 / O._LIMITED_WALK_S
+    assert Ql[12, 12] == pytest.approx(q * T, rel=1e-12)
+    assert Ql[3, 12] == pytest.approx(2e-4 * q * T**2 / 2, rel=1e-12)
+    assert not Ql[13:15, :].any()  # along the thrust (x) only
+    assert not m.process_noise(T, acc, r, 0.0)[12:15, :].any()
     sigma_a = SOLAR_IRRADIANCE_1AU_W_M2 / C_M_S * 2.8 / 178.0
     assert sigma_a == pytest.approx(7.14e-8, rel=2e-3)
     assert O.DEFAULT_PSD_SRP_M2_S3 == pytest.approx(sigma_a**2 * 3600.0, rel=1e-12)
@@ -331,8 +422,8 @@ def test_ekf_and_ukf_agree_on_a_near_linear_case():
     L = np.linalg.cholesky(e.P)
     W = np.linalg.solve(L, np.linalg.solve(L, k.P - e.P).T)  # whitened difference
     assert np.max(np.abs(np.linalg.eigvalsh(W))) < 0.02
-    err = e.x - truth(1800.0, force)(e.t_s)
-    assert err @ np.linalg.solve(e.P, err) < stats.chi2.ppf(0.999, 12)
+    err = e.x[:12] - truth(1800.0, force)(e.t_s)
+    assert err @ np.linalg.solve(e.P[:12, :12], err) < stats.chi2.ppf(0.999, 12)
 
 
 def _monte_carlo(cls_kw, n_runs, duration_s, P0, sigma_att, seed):
@@ -350,8 +441,8 @@ def _monte_carlo(cls_kw, n_runs, duration_s, P0, sigma_att, seed):
             assert rec.accepted, rec.detail
             nis += rec.nis
             dof += rec.dof
-        err = f.estimate.x - x_end
-        nees.append(err @ np.linalg.solve(f.estimate.P, err))
+        err = f.estimate.x[:12] - x_end
+        nees.append(err @ np.linalg.solve(f.estimate.P[:12, :12], err))
     return np.array(nees), nis, dof
 
 
@@ -454,7 +545,7 @@ def test_predict_backwards_raises_and_peek_does_not_change(cls):
     assert f.t_s == T0 + 600.0
     np.testing.assert_array_equal(f.estimate.x, est.x)
     np.testing.assert_array_equal(f.estimate.P, est.P)
-    assert f.estimate.labels == O.LABELS and len(O.LABELS) == 12
+    assert f.estimate.labels == O.LABELS and len(O.LABELS) == O.N_STATE == 18
     with pytest.raises(EstimatorInputError, match="u"):
         f.predict(T0 + 700.0, (np.zeros(3), -1.0))
 
@@ -502,7 +593,12 @@ def test_from_design_and_relative():
     f = O.orbit_filter_from_design("ukf", design, EPH, GM_SB, T0, X_T0, P0)
     assert isinstance(f, O.OrbitUKF)
     np.testing.assert_allclose(f.model.q_b_cam, Q.normalize(design.camera_q_b_cam))
-    assert f.model.noise.psd_srp_m2_s3 == O.srp_psd_m2_s3(design.srp_area_m2, design.wet_mass_kg)
+    assert f.model.noise.psd_srp_m2_s3 == 0.0  # the SRP: the cannonball and its error state
+    assert f.model.noise.srp_sigma_frac == O.DEFAULT_SRP_SIGMA_FRAC
+    assert f.srp_gm == pytest.approx(
+        SOLAR_IRRADIANCE_1AU_W_M2 / C_M_S * AU_M**2 * design.srp_area_m2 / design.wet_mass_kg,
+        rel=1e-12,
+    )
     x_rel, P_rel = O.relative(f.estimate)
     np.testing.assert_array_equal(x_rel, X_T0[0:6] - X_T0[6:12])
     np.testing.assert_allclose(
@@ -523,8 +619,9 @@ def test_compiled_ukf_predict_equals_filterpys(dt):
         f = O.OrbitUKF(T0, X_T0, prior(1e3, 1e-2, 1e3, 1e-4), EPH, GM_SB)
         g = copy.deepcopy(f)
         f.predict(T0 + dt, u=acc)
-        a, _ = g._control(acc)
-        g._predict_filterpy(dt, a, g.model.process_noise(dt, float(np.linalg.norm(a))))
+        a, _, _ = g._control(acc)
+        Qd = g.model.process_noise(dt, a, g._mean()[O.SC_R], g.srp_gm)
+        g._predict_filterpy(dt, a, Qd, g.srp_gm)
         np.testing.assert_allclose(f.estimate.x, g._kf.x, rtol=1e-14, atol=1e-9)
         # covariances to rounding relative to their scale: |dP_ij| <= 1e-12 sqrt(P_ii P_jj)
         d = np.sqrt(np.diag(g._kf.P))
@@ -567,10 +664,12 @@ def test_srp_process_noise_is_larger_along_the_sun_line():
     s = r / np.linalg.norm(r)
     across = np.cross(s, [0.0, 0.0, 1.0])
     across /= np.linalg.norm(across)
-    Qv = m.process_noise(T, 0.0, r)[3:6, 3:6]
+    Qv = m.process_noise(T, None, r)[3:6, 3:6]
     assert float(s @ Qv @ s) == pytest.approx(psd * T, rel=1e-12)
     assert float(across @ Qv @ across) == pytest.approx(f * psd * T, rel=1e-12)
     iso = model(process_noise=O.OrbitProcessNoise(psd, 0.0, 0.0, 1.0))
-    np.testing.assert_allclose(iso.process_noise(T, 0.0, r), iso.process_noise(T, 0.0), rtol=0)
+    np.testing.assert_allclose(
+        iso.process_noise(T, None, r)[:12, :12], iso.process_noise(T, None)[:12, :12], rtol=0
+    )
     with pytest.raises(EstimatorInputError, match="srp_cross_fraction"):
         O.OrbitProcessNoise(psd, 0.0, 0.0, 1.5)

@@ -6,7 +6,10 @@ uplinked initial knowledge only: it never sees the truth. Once per control step,
 ``update(t_s, measurements, last_commands)``
 
 1. books the commands of the last step (the SEP thrust: the orbit filter's control input and the
-   propellant used, from the design's thrust and exhaust speed);
+   propellant used, from the design's thrust and exhaust speed), and tells the orbit filter
+   whether the bus can power that thrust (:meth:`EstimatedKnowledge._sep_power_limited`: a
+   battery at its discharge current limit starves the PPU, whose thrust then falls short of the
+   command by an amount the onboard software cannot predict);
 2. routes the measurements that arrived, in time order, to the filters: gyro samples propagate
    the attitude filter (in blocks between the other attitude updates); star trackers and sun
    sensors update it (each at most every ``star_tracker_update_s`` / ``sun_sensor_update_s``:
@@ -144,6 +147,12 @@ class EstimatedKnowledge:
         self._throttle_log: list[tuple[float, float]] = [(self._t, 0.0)]
         self._omega_sum = np.zeros(3)
         self._omega_n = 0
+        #: each pack's last battery current reading [A] (discharge negative), by sensor id
+        self._currents: dict[str, float] = {}
+        b, sig = design.battery, float(ns.battery_current.sigma)
+        #: a pack whose current (less the SoC filter's sensor bias) is this far below zero is
+        #: at its discharge limit [A]: the limit less 3 sigma of the sensor's noise
+        self._limit_a = float(b.i_max_discharge_a) - 3.0 * sig
         self.counts: dict[str, int] = {}  # innovations by "<sensor group>:<reason or ok>"
         self._gated_in_row: dict[str, int] = {}
         self._health: dict[str, str] = {}  # sensor -> "suspect" or "silent" (module docstring)
@@ -159,6 +168,9 @@ class EstimatedKnowledge:
         self, t_s: float, measurements: Sequence[Measurement], last_commands: Sequence[Command]
     ) -> Knowledge:
         self._book_commands(t_s, last_commands)
+        set_limited = getattr(self.orbit, "set_thrust_limited", None)
+        if set_limited is not None:
+            set_limited(self._throttle > 0.0 and self._sep_power_limited())
         self._step_s = max(self._step_s, t_s - self._t)
         self._now = t_s
         for f in (self.attitude, self.orbit, self.battery, self.link):
@@ -266,6 +278,10 @@ class EstimatedKnowledge:
                 self._update_orbit(m)
             elif group == "battery":
                 self.battery.update(m)
+                if m.sensor_id.startswith("battery_current_"):
+                    v = _reading(m)
+                    if v is not None:
+                        self._currents[m.sensor_id] = v
             elif group == "wheel_tach":
                 k = _WHEELS.get(m.sensor_id)
                 if k is None:
@@ -494,6 +510,28 @@ class EstimatedKnowledge:
         if self._throttle > 0.0 and dt > 0.0:
             used = self._throttle * sep.max_thrust_n / sep.exhaust_speed_m_s * dt
             self._propellant = max(0.0, self._propellant - used)
+
+    def _sep_power_limited(self) -> bool:
+        """Whether the bus cannot power the SEP as commanded, read in the batteries' telemetry:
+        a pack whose last current (less the SoC filter's estimate of the sensor's bias) is at
+        its discharge limit, or whose SoC estimate is below 1 % while it discharges. The truth's
+        PPU then makes thrust of the power it gets (sim.world: the bus's shortfall comes off
+        the SEP's share), which the onboard software cannot predict: the design record holds
+        no load ratings to balance against. The orbit filter is told
+        (``set_thrust_limited``), not left to read the missing thrust as a ranging fault."""
+        if not self._currents:
+            return False
+        bias = getattr(self.battery, "bias_a", None)
+        soc = getattr(self.battery, "soc", None)
+        for sid, i_a in self._currents.items():
+            k = _pack_index(sid)
+            if bias is not None and 0 <= k < len(bias):
+                i_a -= float(bias[k])
+            if -i_a >= self._limit_a:
+                return True
+            if soc is not None and 0 <= k < len(soc) and i_a < 0.0 and float(soc[k]) < 0.01:
+                return True
+        return False
 
     @property
     def mass_kg(self) -> float:
@@ -846,6 +884,12 @@ def _wheel_index(sensor_id: str) -> int:
     return int(tail) - 1 if tail.isdigit() else -1
 
 
+def _pack_index(sensor_id: str) -> int:
+    """0-based pack of ``battery_current_<k>`` (-1 for an id that names none)."""
+    tail = sensor_id.rsplit("_", 1)[1]
+    return int(tail) - 1 if tail.isdigit() else -1
+
+
 def _order_key(m: Measurement) -> tuple[float, int]:
     """Time of validity (a bad time first, to be rejected), and at one time the gyro first (it
     carries the attitude to that time, where the other updates then act)."""
@@ -948,7 +992,6 @@ def estimated_knowledge(design, config: OnboardConfig, initial: InitialKnowledge
         OrbitProcessNoise,
         orbit_filter_from_design,
         prior_with_ephemeris,
-        srp_psd_m2_s3,
     )
 
     est = config.estimation
@@ -976,11 +1019,12 @@ def estimated_knowledge(design, config: OnboardConfig, initial: InitialKnowledge
         sigma_sb_v_m_s=max(design.small_body_sigma_m_s, 1e-9),
     )
     noise = OrbitProcessNoise(
-        psd_srp_m2_s3=srp_psd_m2_s3(
-            design.srp_area_m2, design.wet_mass_kg, correlation_s=est.srp_correlation_s
-        ),
+        psd_srp_m2_s3=0.0,  # the SRP: the cannonball in the mean model, its error a state
         sigma_thrust_frac=est.thrust_error_fraction,
         srp_cross_fraction=est.srp_cross_fraction,
+        srp_sigma_frac=est.srp_sigma_fraction,
+        srp_correlation_s=est.srp_correlation_s,
+        sigma_thrust_limited_frac=est.thrust_limited_fraction,
     )
     orbit = orbit_filter_from_design(
         est.orbit_filter,
