@@ -2,8 +2,10 @@
 
 Runs ``--runs`` seeded closed loops of the default scenario on estimated knowledge (each with
 its own uplinked initial error, small-body ephemeris dispersion and sensor noise), samples every
-``--every`` each filter's error against the truth with its covariance, and prints per filter
-(attitude [dtheta_b, gyro bias], 6; orbit [r, v] heliocentric, 6; mean SoC, 1):
+``--every`` each filter's error against the truth with its covariance, and prints per state
+block (awareness.harness.consistency.BLOCKS: attitude [dtheta_b, gyro bias], 6; orbit, the
+spacecraft's and the small body's heliocentric [r, v], 12, of the filter's 18 (its thrust and
+SRP error states are not sampled); their parts; mean SoC, 1):
 
 * the ANEES averaged over all samples, against the two-sided 95 % chi-square band of that many
   samples (pooled: samples at different times of one run are correlated, so this band is too
@@ -17,6 +19,7 @@ It draws the ANEES against time with the bands (``--figure``).
 
     python benchmarks/consistency.py [--runs 50] [--hours 2] [--every 60] [--skip 600]
         [--seed 1000] [--jobs 2] [--attitude-filter mekf|ukf] [--orbit-filter ekf|ukf]
+        [--small-body-scale 1]
 
 The state blocks are awareness.harness.consistency.BLOCKS (each filter whole, and the
 attitude, gyro bias, spacecraft, small body, relative orbit and SoC on their own). ``--jobs``
@@ -72,10 +75,23 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--figure", default="consistency.png")
     p.add_argument("--attitude-filter", choices=("mekf", "ukf"), default="mekf")
     p.add_argument("--orbit-filter", choices=("ekf", "ukf"), default="ekf")
+    p.add_argument(
+        "--small-body-scale",
+        type=float,
+        default=1.0,
+        help="the small body's ephemeris sigmas (truth's dispersion and onboard prior) times this",
+    )
     args = p.parse_args(argv)
+    base = default_scenario()
+    sb = base.small_body
+    k = args.small_body_scale
     scenario = with_overrides(
-        default_scenario(),
+        base,
         estimation={"attitude_filter": args.attitude_filter, "orbit_filter": args.orbit_filter},
+        small_body={
+            "ephemeris_sigma_m": k * sb.ephemeris_sigma_m,
+            "ephemeris_sigma_m_s": k * sb.ephemeris_sigma_m_s,
+        },
     )
     t0 = time.perf_counter()
     if args.runs < 2 or args.jobs < 1:
@@ -92,8 +108,9 @@ def main(argv: list[str] | None = None) -> dict:
     rep = consistency_report(samples)
     print(
         f"{args.runs} runs of {args.hours:g} h on estimated knowledge "
-        f"({args.attitude_filter}, {args.orbit_filter}) in {wall:.0f} s; "
-        f"samples every {args.every:g} s after {args.skip:g} s"
+        f"({args.attitude_filter}, {args.orbit_filter}; small-body prior "
+        f"{scenario.small_body.ephemeris_sigma_m:g} m, {scenario.small_body.ephemeris_sigma_m_s:g} "
+        f"m/s) in {wall:.0f} s; samples every {args.every:g} s after {args.skip:g} s"
     )
     for name, f in rep["filters"].items():
         b, pb = f["band"], f["pooled_band"]

@@ -5,7 +5,7 @@ Prints microseconds per predict + update step (a range/range-rate or a camera me
 tests/test_orbit_filters.py) of
 
 * the EKF,
-* the UKF, its 25 sigma points propagated together through one compiled RK4 call,
+* the UKF, its 37 sigma points (18 states) propagated together through one compiled RK4 call,
 * filterpy's stock UnscentedKalmanFilter on the same model and data, calling ``fx`` and ``hx``
   once per sigma point, ``fx`` being either the same compiled kernel on one state ("stock,
   kernel") or sim.models.orbit.rk4_step on sim.models' accelerations ("stock, sim.models"),
@@ -59,28 +59,37 @@ def time_predict(f, ms) -> float:
 
 def _fx_sim_models(T, model):
     """One state over ``dt`` by sim.models.orbit.rk4_step on sim.models' accelerations (the
-    test's truth right-hand side), sub-steps as the filters'."""
+    test's truth right-hand side) for the 12 orbit states, sub-steps as the filters'; the error
+    states as the filters' model has them without thrust or SRP (the thrust error held, the
+    SRP's decaying)."""
     f = T._rhs(np.zeros(3))
 
     def fx(x, dt):
         h, n = model._steps(dt)
+        y = x[: O.N_ORBIT]
         for _ in range(n):
-            x = rk4_step(f, 0.0, x, h)
-        return x
+            y = rk4_step(f, 0.0, y, h)
+        e = x[O.N_ORBIT :].copy()
+        e[3:] *= np.exp(-dt * model.tau_inv)
+        return np.concatenate([y, e])
 
     return fx
 
 
 def stock_ukf(T, x0, P0, fx_kind="kernel"):
     """filterpy's UnscentedKalmanFilter on the filters' model: the same sigma points, noise and
-    measurement models, fx and hx called once per sigma point."""
-    model = T.make(O.OrbitEKF, x0, P0).model
+    measurement models and the same prior (the 12 orbit states and the error states the filters
+    add), fx and hx called once per sigma point."""
+    f0 = T.make(O.OrbitEKF, x0, P0)
+    model = f0.model
+    x0, P0 = f0.estimate.x.copy(), f0.estimate.P.copy()
+    n = x0.size
     zero = np.zeros(3)
     pts = MerweScaledSigmaPoints(
-        12, O.OrbitUKF.alpha, O.OrbitUKF.beta, O.OrbitUKF.kappa, sqrt_method=O._upper_cholesky
+        n, O.OrbitUKF.alpha, O.OrbitUKF.beta, O.OrbitUKF.kappa, sqrt_method=O._upper_cholesky
     )
-    ukf = UnscentedKalmanFilter(12, 2, 60.0, None, lambda x, dt: x, pts)
-    ukf.x, ukf.P = x0.copy(), P0.copy()
+    ukf = UnscentedKalmanFilter(n, 2, 60.0, None, lambda x, dt: x, pts)
+    ukf.x, ukf.P = x0, P0
     state = {"t": T.T0}
 
     def fx_kernel(x, dt):
@@ -90,7 +99,7 @@ def stock_ukf(T, x0, P0, fx_kind="kernel"):
 
     def step(m, predict_only=False):
         dt = m.t_s - state["t"]
-        ukf.Q = model.process_noise(dt, 0.0)
+        ukf.Q = model.process_noise(dt, None, ukf.x[O.SC_R])
         ukf.predict(dt, fx=fx)
         state["t"] = m.t_s
         if predict_only:
