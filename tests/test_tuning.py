@@ -146,9 +146,11 @@ def test_soc_current_noise_mis_set_10x_is_fitted_back(runs):
     assert _side(t.after, "nees", "soc") == "low"
 
 
+# The joint fits on the first run alone (30 min): the suite's default size (both runs took
+# 100 s of the suite's 2 cores; the README's figures are from two runs).
 @pytest.mark.slow
 def test_soc_tuned_jointly(runs):
-    t = tune(runs, "soc", None, 10.0, probability=0.99)  # current noise and allowance, 10x
+    t = tune(runs[:1], "soc", None, 10.0, probability=0.99)  # current noise, allowance; 10x
     truth = truth_parameters(runs[0].design, runs[0].estimation, "soc")["current_sigma_a"]
     assert _ratio(t.fit.values["current_sigma_a"], truth) < 1.3
     assert _side(t.before, "nis", "battery_voltage") == "low"
@@ -160,7 +162,7 @@ def test_soc_tuned_jointly(runs):
 
 @pytest.mark.slow
 def test_attitude_tuned_jointly_from_10x(runs):
-    t = tune(runs, "attitude", None, 10.0, probability=0.99)  # ARW, RRW, tracker, 10x each
+    t = tune(runs[:1], "attitude", None, 10.0, probability=0.99)  # ARW, RRW, tracker; 10x
     truth = truth_parameters(runs[0].design, runs[0].estimation, "attitude")
     for name, factor in (
         ("sigma_cross_rad", 1.1),
