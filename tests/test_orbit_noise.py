@@ -206,3 +206,27 @@ def test_a_burn_the_bus_cannot_power_keeps_the_ranging():
     along = float(u @ est.x[O.THRUST_ERR])
     sd = math.sqrt(float(u @ est.P[O.THRUST_ERR, O.THRUST_ERR] @ u))
     assert abs(along - (supply - 1.0)) < 3.0 * sd, (along, supply, sd)
+
+
+def test_the_knowledge_source_reads_a_starved_bus_in_the_battery_telemetry():
+    """A pack whose current (less the SoC filter's sensor bias) is within 3 sigma of its
+    discharge limit, or a pack all but empty while discharging, means the bus cannot power the
+    SEP (sim.world: the shortfall comes off its share); a current below the limit does not."""
+    from awareness.harness.runner import ESTIMATED, build
+    from awareness.onboard.estimation.knowledge import EstimatedKnowledge
+    from sim.scenario import with_overrides
+
+    scenario = with_overrides(default_scenario(), awareness={"enabled": False})
+    run = build(scenario, seed=1, knowledge=ESTIMATED, duration_s=60.0)
+    ek = run.onboard.fsw.knowledge
+    assert isinstance(ek, EstimatedKnowledge)
+    limit = ek.design.battery.i_max_discharge_a
+    assert not ek._sep_power_limited()  # no current read yet
+    ek._currents = {"battery_current_1": -0.8 * limit, "battery_current_2": -0.8 * limit}
+    assert not ek._sep_power_limited()
+    ek._currents["battery_current_2"] = -(limit - 0.01)
+    assert ek._sep_power_limited()
+    ek._currents["battery_current_2"] = -0.8 * limit
+    for p in ek.battery._packs:
+        p.z = 0.005  # all but empty
+    assert ek._sep_power_limited()
