@@ -293,7 +293,11 @@ class EstimationSection:
     sensors' specifications (the design record), not from here."""
 
     attitude_filter: str = _f("mekf", choices=("mekf", "ukf"), doc="MEKF or unscented (USQUE)")
-    orbit_filter: str = _f("ekf", choices=("ekf", "ukf"))
+    orbit_filter: str = _f(
+        "ukf",
+        choices=("ekf", "ukf"),
+        doc="UKF: consistent at a 10x larger small-body prior, where the EKF is not",
+    )
     gate_probability: float = _f(
         1.0 - 1e-6, lo=0.5, hi=1.0 - 1e-12, lo_open=True, doc="chi-square gate of every update"
     )

@@ -194,7 +194,7 @@ def _reasons(k: Knowledge) -> set[tuple[str, str]]:
 @pytest.mark.parametrize(
     ("filters", "names"),
     [
-        ({}, ("AttitudeMEKF", "OrbitEKF")),
+        ({}, ("AttitudeMEKF", "OrbitUKF")),
         ({"attitude_filter": "ukf", "orbit_filter": "ukf"}, ("AttitudeUKF", "OrbitUKF")),
     ],
 )
@@ -273,7 +273,7 @@ def test_measurements_are_routed_to_their_filters():
     est = {sid: {r.estimator for r in recs} for sid, recs in by.items()}
     assert est["star_tracker_1"] == {"attitude_mekf"}
     assert est[f"sun_sensor_{face}"] == {"attitude_mekf"}
-    assert est["radiometric"] == est["nav_camera"] == {"orbit_ekf"}
+    assert est["radiometric"] == est["nav_camera"] == {"orbit_ukf"}
     for name in ("battery_current_1", "battery_voltage_1", "battery_current_2"):
         assert est[name] == {"battery_soc"}
     # Read as they are, not filtered; the unknown telemetry goes nowhere.

@@ -164,7 +164,7 @@ def test_truth_only_and_perfect_knowledge_are_labelled():
     assert perfect.table["mode"].dtype == np.int64 and perfect.table["transmitting"].dtype == bool
     assert perfect.innovations is None and "q_i_b_est_x" not in perfect.table
     closed = simulate(default_scenario(), duration_s=20.0)  # the default: the estimators
-    assert closed.summary()["knowledge_source"].startswith("estimated (AttitudeMEKF, OrbitEKF")
+    assert closed.summary()["knowledge_source"].startswith("estimated (AttitudeMEKF, OrbitUKF")
     assert closed.innovations["sensor_id"].size > 0 and "q_i_b_est_x" in closed.table
 
 
