@@ -296,9 +296,9 @@ def _run(args) -> int:
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", PendingDeprecationWarning)
             warnings.showwarning = _show_warning
-            # The kernels into the numba cache first (in parallel, on a machine's first run);
-            # Ctrl-C here is a KeyboardInterrupt before the run: 130, nothing to write.
-            warm_up(announce=_announce_warmup)
+            # The kernels into the numba cache (in parallel, on a machine's first run) once the
+            # inputs are checked and the run built; Ctrl-C there is a KeyboardInterrupt before
+            # the run: 130, nothing to write.
             record = simulate(
                 scenario,
                 specs,
@@ -307,6 +307,7 @@ def _run(args) -> int:
                 record_measurements=args.record_measurements,
                 allow_late_faults=args.allow_late_faults,
                 progress=not args.no_progress,
+                on_ready=lambda: warm_up(announce=_announce_warmup),
             )
     except InputError as exc:
         print(f"error: {str(exc).replace('run.duration_s', '--duration')}", file=sys.stderr)

@@ -282,7 +282,9 @@ def test_a_duration_the_record_cannot_hold_is_refused_at_once(tmp_path, capsys, 
     assert run("--duration", "100000d", "--out", str(out)) == 2
     assert time.perf_counter() - t0 < 10.0
     err = capsys.readouterr().err
-    assert err.startswith("error: --duration") and "GiB" in err
+    # (on a machine's first run the warm-up's announcement comes first: the error is the last
+    # line)
+    assert err.splitlines()[-1].startswith("error: --duration") and "GiB" in err
     assert re.search(r"\d+(\.\d+)? GiB", err)
     assert not out.exists()
 
@@ -323,7 +325,8 @@ def test_faults_are_validated_on_the_truth_only_path(tmp_path, capsys):
     bad = fault_file(tmp_path, {**WHEEL_FAULT, "target": "wheel_9"}, name="bad.toml")
     assert run("--duration", "1min", "--truth-only", "--faults", str(bad), "--out", str(out)) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error:") and "wheel_9" in err and "Traceback" not in err
+    last = err.splitlines()[-1]  # after the warm-up's announcement on a machine's first run
+    assert last.startswith("error:") and "wheel_9" in last and "Traceback" not in err
     gyro = {"target": "gyro", "kind": "bias", "onset": "30s", "magnitude": 0.1}
     sensor = fault_file(tmp_path, gyro, name="sensor.toml")
     assert (

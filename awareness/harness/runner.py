@@ -699,6 +699,7 @@ def simulate(
     allow_late_faults: bool = False,
     progress: bool = False,
     max_record_bytes: int = MAX_RECORD_BYTES,
+    on_ready: Callable[[], None] | None = None,
 ) -> RunRecord:
     """Run ``scenario`` with ``faults`` and return its record (no files written).
 
@@ -706,7 +707,9 @@ def simulate(
     scenario's ``run.seed``. ``knowledge``: see :func:`build` (None with ``with_sensors=False``
     is the truth alone). ``duration_s``: instead of the scenario's ``run.duration_s``.
     ``record_measurements``: keep the measurements too (sensors faster than
-    ``steps.record_s`` decimated to it).
+    ``steps.record_s`` decimated to it). ``on_ready``: called once every input has been checked
+    and the run built, before its first step (the CLI warms the kernel cache up there, so that
+    a bad input is refused at once, also on a machine's first run).
 
     A bad input raises ScenarioError or FaultSpecError naming the field, before any step. If
     the run stops early, the record of what was computed (``complete=False``, ``reason``) is
@@ -736,6 +739,8 @@ def simulate(
             f"steps.record_s = {scenario.steps.record_s:g} s; at most {most_s / 86400:.0f} d "
             f"fit in {max_record_bytes / 2**30:.1f} GiB (shorten the run or raise steps.record_s)"
         )
+    if on_ready is not None:
+        on_ready()
     n_ticks = round(duration / world.clock.dt_s)
     bar = _progress(n_ticks, progress)
     t0 = time.perf_counter()
