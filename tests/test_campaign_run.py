@@ -167,21 +167,27 @@ def _lines(path: Path) -> int:
     return path.read_bytes().count(b"\n") if path.exists() else 0
 
 
-def test_a_campaign_killed_with_sigkill_resumes_without_loss_or_repeat(reference, tmp_path):
-    import psutil
-
-    spec_path = tmp_path / "c.toml"
+def _campaign_until(spec_path: Path, out: Path, workers: int, finished: int):
+    """The test campaign started as ``awareness campaign`` in a subprocess, returned (with its
+    manifest's path) once ``finished`` runs are in the manifest."""
     spec_path.write_text(SPEC_TOML)
-    out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "awareness.campaign", str(spec_path), "--out", str(out),
-           "--workers", "1", "--no-progress", "--no-report"]  # fmt: skip
+           "--workers", str(workers), "--no-progress", "--no-report"]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     manifest = out / "manifest.jsonl"
     deadline = time.monotonic() + 120.0
-    while _lines(manifest) < 2:
+    while _lines(manifest) < finished:
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline, "no run finished in 2 min"
         time.sleep(0.01)
+    return proc, manifest
+
+
+def test_a_campaign_killed_with_sigkill_resumes_without_loss_or_repeat(reference, tmp_path):
+    import psutil
+
+    spec_path, out = tmp_path / "c.toml", tmp_path / "killed"
+    proc, manifest = _campaign_until(spec_path, out, workers=1, finished=2)
     workers = psutil.Process(proc.pid).children(recursive=True)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(10)
@@ -205,18 +211,8 @@ def test_a_campaign_whose_worker_is_killed_resumes_without_loss_or_repeat(refere
     the final table equals the uninterrupted one, no run lost or repeated."""
     import psutil
 
-    spec_path = tmp_path / "c.toml"
-    spec_path.write_text(SPEC_TOML)
-    out = tmp_path / "worker-killed"
-    cmd = [sys.executable, "-m", "awareness.campaign", str(spec_path), "--out", str(out),
-           "--workers", "2", "--no-progress", "--no-report"]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    manifest = out / "manifest.jsonl"
-    deadline = time.monotonic() + 120.0
-    while _lines(manifest) < 1:
-        assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline, "no run finished in 2 min"
-        time.sleep(0.01)
+    spec_path, out = tmp_path / "c.toml", tmp_path / "worker-killed"
+    proc, manifest = _campaign_until(spec_path, out, workers=2, finished=1)
     workers = [c for c in psutil.Process(proc.pid).children(recursive=True) if c.is_running()]
     assert workers, "no worker process to kill"
     os.kill(workers[-1].pid, signal.SIGKILL)
