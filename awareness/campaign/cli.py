@@ -119,7 +119,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out) if args.out else Path("runs") / f"campaign-{spec.name}"
     if args.report_only:
-        return _report(out)
+        return write_report(out)
     try:
         result = run_campaign(
             spec, out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
@@ -142,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
     print(_describe(result, args.only))
     code = _code(result)
     if not args.no_report and args.only is None:
-        code = _report(out) or code
+        code = write_report(out) or code
     return code
 
 
@@ -165,7 +165,9 @@ def _code(result) -> int:
     return 0
 
 
-def _report(out: Path) -> int:
+def write_report(out: Path) -> int:
+    """Write the report of the campaign directory ``out``; the exit code (2: not a campaign
+    directory, with the message)."""
     from awareness.campaign.report import report
     from awareness.campaign.store import CampaignStoreError
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from awareness.campaign.sampling import magnitude_of
-from awareness.harness.consistency import _sensor_kind
+from awareness.harness.consistency import sensor_kind
 from awareness.harness.record import RunRecord
 from faults.spec import FaultSpec
 
@@ -120,7 +120,7 @@ def _nis_columns(record: RunRecord) -> dict[str, Any]:
         return {}
     ok = inn["accepted"] & (inn["dof"] > 0)
     out: dict[str, Any] = {}
-    kinds = np.array([_sensor_kind(str(s)) for s in inn["sensor_id"][ok]])
+    kinds = np.array([sensor_kind(str(s)) for s in inn["sensor_id"][ok]])
     nis, dof = inn["nis"][ok], inn["dof"][ok]
     for kind in sorted(set(kinds.tolist())):
         sel = kinds == kind

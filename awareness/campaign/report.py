@@ -34,7 +34,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from awareness.campaign import score
 from awareness.campaign.store import CampaignStore, CampaignStoreError
-from awareness.harness.record import _jsonable
+from awareness.harness.record import json_safe
 
 FIGURES = ("detection", "false_alarms", "latency", "confusion", "roc", "nis")
 
@@ -321,7 +321,7 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     paths = {name: _save(fig, out / f"{name}.png") for name, fig in figures.items()}
     paths["json"] = out / "report.json"
-    paths["json"].write_text(json.dumps(_jsonable(numbers), indent=2) + "\n")
+    paths["json"].write_text(json.dumps(json_safe(numbers), indent=2) + "\n")
     paths["html"] = out / "report.html"
     paths["html"].write_text(_html(numbers, paths))
     return paths

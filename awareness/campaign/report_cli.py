@@ -14,9 +14,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def main(args: argparse.Namespace) -> int:
-    from awareness.campaign.cli import _report
+    from awareness.campaign.cli import write_report
 
-    return _report(Path(args.campaign_dir))
+    return write_report(Path(args.campaign_dir))
 
 
 __all__ = ["add_arguments", "main"]

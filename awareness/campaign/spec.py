@@ -350,18 +350,12 @@ class CampaignSpec:
     def identity(self) -> dict[str, Any]:
         """What a run's result depends on (not ``runs``, the stopping rule or the report's
         settings, which a resumed campaign may change): hashed into the manifest's header."""
-        d = _jsonable(dataclasses.asdict(self))
+        from awareness.harness.record import json_safe
+
+        d = json_safe(dataclasses.asdict(self))
         for key in ("runs", "stop", "magnitude_bins", "confidence", "base_dir", "name"):
             d.pop(key, None)
         return d
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    return x
 
 
 SECTIONS = ("campaign", "overrides", "dispersions", "faults", "stop", "report")

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from awareness.harness.record import _jsonable
+from awareness.harness.record import json_safe
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The packages whose sources make a run's result.
@@ -49,7 +49,7 @@ class CampaignStoreError(Exception):
 
 
 def _sha(data: Any) -> str:
-    text = json.dumps(_jsonable(data), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(json_safe(data), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -94,7 +94,7 @@ def make_header(spec_identity: Mapping, scenario: Any, spec_dict: Mapping) -> di
     return {
         "format": 1,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "spec": _jsonable(spec_dict),
+        "spec": json_safe(spec_dict),
         "hashes": {
             "spec": _sha(spec_identity),
             "scenario": _sha(dataclasses.asdict(scenario)),
@@ -197,7 +197,7 @@ class CampaignStore:
         return changed
 
     def _write_header(self, header: dict[str, Any]) -> None:
-        text = json.dumps(_jsonable(header), indent=2) + "\n"
+        text = json.dumps(json_safe(header), indent=2) + "\n"
         _atomic_write(self.header_path, lambda p: p.write_text(text))
 
     # --- the manifest ---------------------------------------------------------------------
@@ -239,7 +239,7 @@ class CampaignStore:
         with open(self.manifest_path, "a", encoding="utf-8") as f:
 
             def append(entry: Mapping[str, Any]) -> None:
-                f.write(json.dumps(_jsonable(dict(entry)), separators=(",", ":")) + "\n")
+                f.write(json.dumps(json_safe(dict(entry)), separators=(",", ":")) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
 

@@ -155,7 +155,7 @@ def probe_runs(
     )
 
 
-def _sensor_kind(sensor_id: str) -> str:
+def sensor_kind(sensor_id: str) -> str:
     """Sensors of one kind pooled for the NIS (star_tracker_1 and _2, the six sun sensors)."""
     for prefix in ("star_tracker", "sun_sensor", "battery_voltage", "battery_current"):
         if sensor_id.startswith(prefix):
@@ -189,7 +189,7 @@ def consistency_report(samples: ConsistencySamples, probability: float = 0.95) -
             continue
         ok = log["accepted"] & (log["dof"] > 0)
         for sid, nis, dof in zip(log["sensor_id"][ok], log["nis"][ok], log["dof"][ok], strict=True):
-            pools.setdefault(_sensor_kind(str(sid)), []).append((nis, int(dof)))
+            pools.setdefault(sensor_kind(str(sid)), []).append((nis, int(dof)))
     for kind, rows in sorted(pools.items()):
         nis = np.array([r[0] for r in rows])
         dof = rows[0][1]

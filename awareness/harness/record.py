@@ -314,7 +314,7 @@ class RunRecord:
             schema_fields.append(pa.field(name, arr.type, metadata=meta))
         meta = {
             b"units": json.dumps(self.units).encode(),
-            b"run": json.dumps(_jsonable(self.summary())).encode(),
+            b"run": json.dumps(json_safe(self.summary())).encode(),
         }
         tbl = pa.Table.from_arrays(arrays, schema=pa.schema(schema_fields, metadata=meta))
         pq.write_table(tbl, path)
@@ -409,18 +409,20 @@ class RunRecord:
         return Path(path)
 
 
-def _jsonable(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """``value`` in plain JSON types: tables and sequences as dicts (string keys) and lists,
+    numpy arrays and scalars as Python numbers, a non-finite float as None (JSON has none)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return json_safe(value.tolist())
     if isinstance(value, np.generic):
-        return _jsonable(value.item())
+        return json_safe(value.item())
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
 
 
-__all__ = ["DTYPES", "MeasurementLog", "MeasurementRecorder", "RunRecord"]
+__all__ = ["DTYPES", "MeasurementLog", "MeasurementRecorder", "RunRecord", "json_safe"]

@@ -25,7 +25,7 @@ import shutil
 import time
 from pathlib import Path
 
-from awareness.harness.record import RunRecord, _jsonable
+from awareness.harness.record import RunRecord, json_safe
 
 
 class RunDirError(Exception):
@@ -166,14 +166,14 @@ def _write_files(record: RunRecord, d: Path) -> None:
     from faults.log import write_fault_log
 
     record.write_parquet(d / "record.parquet")
-    summary = _jsonable(record.summary())
+    summary = json_safe(record.summary())
     (d / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    scenario = _jsonable(dataclasses.asdict(record.scenario))
+    scenario = json_safe(dataclasses.asdict(record.scenario))
     (d / "scenario.json").write_text(json.dumps(scenario, indent=2) + "\n")
     if record.fault_specs:
         write_fault_log(d / "faults.json", record.fault_log, record.fault_specs)
     if "mode" in record.table:  # closed loop: the executive's mode changes, even if none
-        (d / "modes.json").write_text(json.dumps(_jsonable(list(record.modes)), indent=2) + "\n")
+        (d / "modes.json").write_text(json.dumps(json_safe(list(record.modes)), indent=2) + "\n")
     if record.measurements is not None:
         record.write_measurements_parquet(d / "measurements.parquet")
     if record.innovations is not None:
@@ -182,7 +182,7 @@ def _write_files(record: RunRecord, d: Path) -> None:
         record.write_alarms_parquet(d / "alarms.parquet")
         record.write_statistics_parquet(d / "detector_statistics.parquet")
         aw = {k: record.awareness[k] for k in ("diagnoses", "actions", "thresholds")}
-        (d / "awareness.json").write_text(json.dumps(_jsonable(aw), indent=2) + "\n")
+        (d / "awareness.json").write_text(json.dumps(json_safe(aw), indent=2) + "\n")
 
 
 __all__ = ["RUN_MARKERS", "RunDirError", "check_out_dir", "write_run_dir"]

@@ -287,7 +287,7 @@ class EstimatedKnowledge:
                 if k is None:
                     if len(_WHEELS) >= 4096:  # (arbitrary ids: keep the cache bounded)
                         _WHEELS.clear()
-                    k = _WHEELS[m.sensor_id] = _wheel_index(m.sensor_id)
+                    k = _WHEELS[m.sensor_id] = _unit_index(m.sensor_id)
                 v = _reading(m)
                 if v is not None and 0 <= k < self._wheel_speeds.size:
                     self._wheel_speeds[k] = v
@@ -524,7 +524,7 @@ class EstimatedKnowledge:
         bias = getattr(self.battery, "bias_a", None)
         soc = getattr(self.battery, "soc", None)
         for sid, i_a in self._currents.items():
-            k = _pack_index(sid)
+            k = _unit_index(sid)
             if bias is not None and 0 <= k < len(bias):
                 i_a -= float(bias[k])
             if -i_a >= self._limit_a:
@@ -874,19 +874,14 @@ def _finite_sum(value) -> bool:
 _FLOAT64 = np.dtype(np.float64)
 
 
-#: sensor id -> :func:`_wheel_index` (the routing loop reads four tachometers a second).
+#: sensor id -> :func:`_unit_index` (the routing loop reads four tachometers a second).
 _WHEELS: dict[str, int] = {}
 
 
-def _wheel_index(sensor_id: str) -> int:
-    """0-based wheel of ``wheel_tach_<k>`` (-1 for an id that names none)."""
-    tail = sensor_id.rsplit("_", 1)[1]
-    return int(tail) - 1 if tail.isdigit() else -1
-
-
-def _pack_index(sensor_id: str) -> int:
-    """0-based pack of ``battery_current_<k>`` (-1 for an id that names none)."""
-    tail = sensor_id.rsplit("_", 1)[1]
+def _unit_index(sensor_id: str) -> int:
+    """0-based unit of ``<sensor>_<k>`` (wheel_tach_3 -> 2, battery_current_1 -> 0; -1 for an
+    id that names none)."""
+    tail = sensor_id.rsplit("_", 1)[-1]
     return int(tail) - 1 if tail.isdigit() else -1
 
 
